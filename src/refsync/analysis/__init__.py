@@ -1,0 +1,1 @@
+"""Analyses: periodic orbits and basins, curve intensity, synchronization measures, prevalence."""

@@ -1,0 +1,228 @@
+"""The synchronized periodic orbit and its stability.
+
+For identical cases the synchronized orbit lies on the diagonal T_1 = ... = T_N: all valves
+open together at T_u and close together at T_l. Its *cut-out state* (all T_i = T_l, valves
+just closed, pressure p) is a fixed point of the one-dimensional return map p -> g(p), found
+by bracketed root finding (brentq) on g(p) - p. The period is the time between cut-outs.
+
+Stability has two parts:
+
+* ``pressure_multiplier`` g'(p*): the return map's derivative along the diagonal
+  (central finite difference);
+* ``offset_multiplier``: the per-period contraction factor of a small offset between the
+  cases. One case is started a little warmer than the others, and the signed lag between its
+  opening and case 1's opening is followed over the periods; the ratio of successive lags
+  converges to the Floquet-type multiplier of the return map in the offset direction.
+
+``multiplier`` is the one of larger modulus; the orbit is asymptotically stable when it is
+below 1 in modulus.
+
+Simultaneous switchings (the corner of the band where all cases switch at once) count one
+jump per case (``jumps_per_period`` = 2N); ``transitions_per_period`` counts distinct
+switching instants (2 for the synchronized orbit, the paper's l = 2).
+
+For plants with different cases the synchronized orbit is not on the diagonal; it is then found
+by following the trajectory from a synchronized start until its return to the section "case 1
+opens" converges, and the multiplier is estimated from the geometric convergence.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..errors import SimulationError
+from ..model.parameters import Plant
+from ..simulation import simulate
+
+
+@dataclass
+class OrbitResult:
+    """The synchronized (T, l)-periodic orbit.
+
+    Attributes
+    ----------
+    preset : plant name.
+    period_s : s, period T.
+    cut_out_state : [T_1, ..., T_N, P] at the cut-out (degrees C, bar).
+    peak_pressure : bar, largest pressure on the orbit (at the cut-out for the presets).
+    open_duration_s : s, time the valves stay open per period.
+    jumps_per_period : jumps (one per case switching) per period.
+    transitions_per_period : distinct switching instants per period.
+    multiplier : dominant per-period multiplier; ``stable`` if its modulus is below 1.
+    offset_multiplier, pressure_multiplier : the two parts (see the module docstring).
+    """
+
+    preset: str
+    n_cases: int
+    period_s: float
+    cut_out_state: list
+    cut_in_state: list
+    peak_pressure: float
+    open_duration_s: float
+    jumps_per_period: int
+    transitions_per_period: int
+    multiplier: float
+    offset_multiplier: float
+    pressure_multiplier: float
+    multiplier_error: float
+    stable: bool
+    method: str
+    notes: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def summary(self) -> str:
+        cs = ", ".join(f"{x:.6g}" for x in self.cut_out_state)
+        ci = ", ".join(f"{x:.6g}" for x in self.cut_in_state)
+        return (f"synchronized orbit of {self.preset} (N={self.n_cases}):\n"
+                f"  period            {self.period_s:.6f} s  (valves open {self.open_duration_s:.4f} s)\n"
+                f"  cut-out state     ({cs})  [T_1..T_N degC, P bar]\n"
+                f"  cut-in state      ({ci})\n"
+                f"  peak pressure     {self.peak_pressure:.6f} bar\n"
+                f"  jumps per period  {self.jumps_per_period} ({self.transitions_per_period} "
+                "switching instants)\n"
+                f"  multiplier        {self.multiplier:.6g} (offset {self.offset_multiplier:.6g}, "
+                f"pressure {self.pressure_multiplier:.3g}, +- {self.multiplier_error:.1g})\n"
+                f"  stable            {'yes' if self.stable else 'no'}")
+
+
+def _periods(plant: Plant, state, valves=None, periods: int = 3):
+    """Deterministic events over a number of periods from ``state``."""
+    c = plant.cases[0]
+    # An upper bound on one period: closed warming from T_l to T_u plus a generous open time.
+    t_closed = max(np.log((cc.b / cc.a - cc.T_l) / (cc.b / cc.a - cc.T_u)) / cc.a for cc in plant.cases)
+    horizon = periods * 4.0 * t_closed + 10.0 * (1.0 / plant.alpha + 1.0 / max(c.a + c.c, 1e-12))
+    run = simulate(plant, horizon, [state], valves=valves, progress=False)
+    return run.events
+
+
+def _cut_out_map(plant: Plant, p: float):
+    """From the synchronized cut-out state with pressure p: (next cut-out pressure, period,
+    the cut-in state, the open duration, peak P, events of the period)."""
+    N = plant.n_cases
+    Tl = plant.cases[0].T_l
+    ev = _periods(plant, [Tl] * N + [p], periods=1.5)
+    closes = ev[ev["valve"] == 0]
+    if len(closes) < N:
+        raise SimulationError("the synchronized start did not return to the cut-out: "
+                              "the valves never close (open equilibrium above T_l)")
+    last = closes.iloc[N - 1]
+    if not np.allclose(closes["t"].iloc[:N], last["t"], rtol=0, atol=1e-9):
+        raise SimulationError("the cases did not stay synchronized from the diagonal")
+    opens = ev[ev["valve"] == 1]
+    t_in = float(opens["t"].iloc[0])
+    period = float(last["t"])
+    cut_in = opens.iloc[0][[f"T_{i}" for i in range(1, N + 1)] + ["P"]].to_numpy(float)
+    return float(last["P"]), period, cut_in, period - t_in, ev.iloc[: 2 * N]
+
+
+def find_orbit(plant: Plant, offset: float = 1e-4) -> OrbitResult:
+    """The synchronized periodic orbit of ``plant`` and its stability.
+
+    Parameters
+    ----------
+    plant : a plant; for identical cases the diagonal method is used, else the section method.
+    offset : degrees C, initial temperature offset used to measure the offset multiplier.
+    """
+    plant = plant.validated()
+    if not plant.identical_cases():
+        return _orbit_by_section(plant)
+    N = plant.n_cases
+    c = plant.cases[0]
+    p_max = (plant.beta + sum(cc.m for cc in plant.cases)) / plant.alpha
+    p_min = plant.beta / plant.alpha
+    g = lambda p: _cut_out_map(plant, p)[0] - p  # noqa: E731
+    lo, hi = max(p_min, 0.0), p_max
+    p_star = brentq(g, lo, hi, xtol=1e-14, rtol=1e-15, maxiter=200)
+    p_next, period, cut_in, open_dur, ev = _cut_out_map(plant, p_star)
+    # Peak pressure: P rises while any valve is open and decays while all are closed, so the
+    # orbit's maximum is at the cut-out.
+    peak = p_star
+    h = 1e-6 * max(1.0, p_star)
+    pressure_mult = (_cut_out_map(plant, p_star + h)[0] - _cut_out_map(plant, p_star - h)[0]) / (2 * h)
+    notes = []
+    if N >= 2:
+        m1 = _offset_multiplier(plant, p_star, period, offset)
+        m2 = _offset_multiplier(plant, p_star, period, offset / 10)
+        offset_mult = m2
+        err = abs(m1 - m2)
+    else:
+        offset_mult, err = 0.0, 0.0
+        notes.append("one case: no offset between cases")
+    mult = offset_mult if abs(offset_mult) >= abs(pressure_mult) else pressure_mult
+    jumps = 2 * N
+    return OrbitResult(
+        preset=plant.name, n_cases=N, period_s=period,
+        cut_out_state=[float(c.T_l)] * N + [float(p_star)],
+        cut_in_state=[float(x) for x in cut_in], peak_pressure=float(peak),
+        open_duration_s=float(open_dur), jumps_per_period=jumps,
+        transitions_per_period=int(ev["t"].round(9).nunique()),
+        multiplier=float(mult), offset_multiplier=float(offset_mult),
+        pressure_multiplier=float(pressure_mult), multiplier_error=float(err),
+        stable=bool(abs(mult) + err < 1.0), method="diagonal", notes=notes)
+
+
+def opening_lags(events, n_cases: int, case: int = 2):
+    """Signed lag (s) between case ``case``'s and case 1's openings, one per period."""
+    opens = events[events["valve"] == 1]
+    t1 = opens[opens["case"] == 1]["t"].to_numpy()
+    tc = opens[opens["case"] == case]["t"].to_numpy()
+    k = min(len(t1), len(tc))
+    return tc[:k] - t1[:k]
+
+
+def _offset_multiplier(plant: Plant, p_star: float, period: float, offset: float) -> float:
+    N = plant.n_cases
+    c = plant.cases[0]
+    state = [c.T_l] * N + [p_star]
+    state[1] = c.T_l + offset  # case 2 warmer: it cut out earlier and opens first
+    ev = _periods(plant, state, periods=8)
+    lags = opening_lags(ev, N, case=2)[:7]
+    # The first period carries the pressure transient; lags merged into one instant (a
+    # contraction below the tie tolerance) end the usable sequence.
+    usable = np.nonzero(lags == 0.0)[0]
+    lags = lags[: usable[0]] if len(usable) else lags
+    if len(lags) < 4:
+        raise SimulationError("could not follow the offset between the cases for 4 periods")
+    ratios = lags[2:] / lags[1:-1]
+    return float(np.median(ratios))
+
+
+def _orbit_by_section(plant: Plant, max_periods: int = 4000) -> OrbitResult:
+    """Heterogeneous cases: follow the trajectory from the synchronized start until the state
+    at case 1's openings converges to a fixed point of the section map."""
+    N = plant.n_cases
+    Tl = max(cc.T_l for cc in plant.cases)
+    start = [max(Tl, cc.T_l) for cc in plant.cases] + [plant.beta / plant.alpha]
+    t_closed = max(np.log((cc.b / cc.a - cc.T_l) / (cc.b / cc.a - cc.T_u)) / cc.a for cc in plant.cases)
+    run = simulate(plant, max_periods * 1.2 * t_closed, [start], progress=False)
+    ev = run.events
+    cols = [f"T_{i}" for i in range(1, N + 1)] + ["P"]
+    sec = ev[(ev["case"] == 1) & (ev["valve"] == 1)]
+    X = sec[cols].to_numpy()
+    times = sec["t"].to_numpy()
+    d = np.linalg.norm(np.diff(X, axis=0), axis=1)
+    conv = np.nonzero(d < 1e-10 * (1 + np.linalg.norm(X[1:], axis=1)))[0]
+    if len(conv) == 0:
+        raise SimulationError(f"no periodic orbit found within {max_periods} periods "
+                              "(the cases do not lock)")
+    k = int(conv[0]) + 1
+    period = float(times[k] - times[k - 1])
+    between = ev[(ev["t"] >= times[k - 1]) & (ev["t"] < times[k])]
+    ratios = d[1:k] / d[: k - 1]
+    ratios = ratios[np.isfinite(ratios) & (d[: k - 1] > 1e-8)]
+    mult = float(np.median(ratios[-5:])) if len(ratios) else 0.0
+    closes = between[between["valve"] == 0]
+    cut = closes.iloc[-1] if len(closes) else between.iloc[-1]
+    return OrbitResult(
+        preset=plant.name, n_cases=N, period_s=period,
+        cut_out_state=[float(x) for x in cut[cols]], cut_in_state=[float(x) for x in X[k]],
+        peak_pressure=float(between["P"].max()), open_duration_s=float("nan"),
+        jumps_per_period=int(len(between)), transitions_per_period=int(between["t"].round(9).nunique()),
+        multiplier=mult, offset_multiplier=mult, pressure_multiplier=float("nan"),
+        multiplier_error=float(np.std(ratios[-5:])) if len(ratios) else 0.0,
+        stable=bool(abs(mult) < 1.0), method="section",
+        notes=["heterogeneous cases: orbit found by convergence of the section map"])

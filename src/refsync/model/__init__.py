@@ -1,0 +1,1 @@
+"""The refrigeration model: parameters, presets, the physical derivation and TOML configs."""

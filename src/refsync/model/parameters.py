@@ -1,0 +1,132 @@
+"""Parameters of a refrigeration plant: N display cases and one suction manifold.
+
+The model (paper, Sec. 2 and Appendix A), for case i with valve delta_i in {0, 1}::
+
+    dT_i/dt = -a_i T_i + b_i - delta_i (c_i T_i - d_i P - e_i)      [degrees C / s]
+    dP/dt   = -alpha P + beta + sum_i m_i delta_i                      [bar / s]
+
+Temperatures are in degrees C, pressure in bar, time in seconds. Each case has its own
+hysteresis band [T_l, T_u]: its valve opens when T_i reaches T_u and closes at T_l.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import validation as v
+
+
+@dataclass(frozen=True)
+class CaseParameters:
+    """One display case.
+
+    Attributes
+    ----------
+    a : 1/s, rate of heat exchange with the goods when the valve is closed.
+    b : degrees C / s, heat gain (goods at T_g0 and the load) when closed.
+    c : 1/s, change of the temperature rate per degree when the valve is open.
+    d : degrees C / (s bar), effect of the suction pressure on the cooling.
+    e : degrees C / s, constant part of the evaporator heat flow.
+    T_l, T_u : degrees C, cut-out (valve closes) and cut-in (valve opens) temperatures.
+    m : bar / s, rise rate of the suction pressure contributed by this case's open valve.
+    """
+
+    a: float
+    b: float
+    c: float
+    d: float
+    e: float
+    T_l: float = 0.0
+    T_u: float = 5.0
+    m: float = 1.0
+
+    def validated(self, source: str = "case") -> "CaseParameters":
+        for f in ("a", "b", "c", "d", "e", "T_l", "T_u", "m"):
+            v.as_float(getattr(self, f), f"{source}.{f}")
+        v.in_range(self.a, f"{source}.a", 0.0, None, lo_open=True)
+        v.in_range(self.m, f"{source}.m", 0.0, None)
+        if not self.T_l < self.T_u:
+            v.fail(f"{source}.T_l", self.T_l, f"T_l < T_u = {self.T_u:g} (a band of positive width)",
+                   "not below T_u")
+        if not self.b / self.a > self.T_u:
+            # The closed-valve equilibrium b/a must lie above T_u or the valve never opens.
+            v.fail(f"{source}.b", self.b,
+                   f"b > a*T_u = {self.a * self.T_u:g}, so that a closed case warms past T_u",
+                   "too small")
+        return self
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A refrigeration plant: display cases sharing one suction manifold.
+
+    Attributes
+    ----------
+    cases : the display cases (N >= 1).
+    alpha : 1/s, compressor draw rate of the suction manifold.
+    beta : bar / s, constant inflow to the suction manifold.
+    name : label recorded in results' provenance (preset name or config file).
+    """
+
+    cases: tuple[CaseParameters, ...]
+    alpha: float
+    beta: float
+    name: str = "custom"
+    sizing: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "cases", tuple(self.cases))
+
+    @property
+    def n_cases(self) -> int:
+        return len(self.cases)
+
+    def validated(self, source: str = "plant") -> "Plant":
+        if self.n_cases < 1:
+            v.fail(f"{source}.cases", self.n_cases, "at least one display case", "too few")
+        v.in_range(self.alpha, f"{source}.alpha", 0.0, None, lo_open=True)
+        v.in_range(self.beta, f"{source}.beta", 0.0, None)
+        for i, c in enumerate(self.cases, start=1):
+            c.validated(f"{source}.case {i}")
+        return self
+
+    def with_cases(self, n: int) -> "Plant":
+        """The same plant with ``n`` copies of its first case, the manifold sized by
+        :func:`refsync.model.sizing.size_manifold`."""
+        from .sizing import size_manifold
+        return size_manifold(self, n)
+
+    def replace(self, **changes) -> "Plant":
+        return dataclasses.replace(self, **changes)
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        """Plain per-case arrays for the compiled kernels.
+
+        Open-valve flow: dT/dt = -k T + g P + f with k = a + c, g = d, f = b + e.
+        """
+        arr = {f: np.array([getattr(c, f) for c in self.cases], dtype=np.float64)
+               for f in ("a", "b", "c", "d", "e", "T_l", "T_u", "m")}
+        arr["k"] = arr["a"] + arr["c"]
+        arr["g"] = arr["d"].copy()
+        arr["f"] = arr["b"] + arr["e"]
+        return arr
+
+    def identical_cases(self) -> bool:
+        return all(c == self.cases[0] for c in self.cases)
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "alpha": self.alpha,
+            "beta": self.beta,
+            "cases": [dataclasses.asdict(c) for c in self.cases],
+        }
+
+    def describe(self) -> str:
+        c = self.cases[0]
+        het = "" if self.identical_cases() else " (heterogeneous)"
+        return (f"{self.name}: N={self.n_cases}{het}, a={c.a:g}, b={c.b:g}, c={c.c:g}, d={c.d:g}, "
+                f"e={c.e:g}, alpha={self.alpha:g}, beta={self.beta:g}, m={c.m:g}, "
+                f"band=[{c.T_l:g}, {c.T_u:g}]")

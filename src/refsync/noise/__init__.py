@@ -1,0 +1,1 @@
+"""Switching noise: thickened switching surfaces, hazards and clocks (paper, Sec. 4)."""

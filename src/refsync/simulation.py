@@ -1,0 +1,264 @@
+"""The Python API of the simulation: validate, run the compiled kernel in chunks, wrap the
+arrays into a :class:`SimulationResult` with provenance."""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from . import validation as v
+from .errors import SimulationError, ZenoError
+from .kernels import ensemble as K
+from .kernels.rng import seed_states
+from .model.parameters import Plant
+from .noise.thickening import CLOCK_CODE, METHOD_CODE, NoiseSpec
+from .results.simulation_result import SimulationResult
+
+EVENTS_PER_CALL = 8192       # event buffer per trajectory and kernel call
+SAMPLES_PER_CALL = 65536     # sample buffer per trajectory and kernel call
+
+
+def set_threads(threads: int | None, source: str = "argument threads") -> int:
+    """Set the number of kernel threads (default: all cores). Returns the number used."""
+    import numba
+    if threads is None:
+        threads = numba.config.NUMBA_NUM_THREADS
+    threads = v.as_int(threads, source, 1, numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(threads)
+    return threads
+
+
+def validate_init(plant: Plant, init, valves=None, eps=None, source: str = "argument init"):
+    """Initial states as arrays (n_or_1, N + 1) and valves (n_or_1, N), checked against the bands."""
+    N = plant.n_cases
+    if isinstance(init, str):
+        x = np.array([v.float_list(init, source, N + 1)])
+    else:
+        x = np.atleast_2d(np.asarray(init, dtype=float))
+        if x.shape[-1] != N + 1:
+            v.fail(source, list(np.ravel(init)), f"{N + 1} values (T_1..T_{N}, P)",
+                   f"of length {x.shape[-1]}")
+        for val in x.ravel():
+            v.as_float(val, source)
+    if valves is None:
+        d = np.zeros((x.shape[0], N), dtype=np.int8)
+    else:
+        vs = v.float_list(valves, "valves", N) if isinstance(valves, str) else np.ravel(valves)
+        d = np.atleast_2d(np.asarray(vs, dtype=float))
+        if d.shape[-1] != N or not np.isin(d, (0, 1)).all():
+            v.fail("valves", valves, f"{N} values, each 0 or 1", "malformed")
+        d = np.broadcast_to(d, (x.shape[0], N)).astype(np.int8)
+    eps = np.zeros(N) if eps is None else eps
+    for row in x:
+        for i, c in enumerate(plant.cases):
+            lo, hi = c.T_l, c.T_u
+            if not (lo <= row[i] <= hi):
+                v.fail(f"{source} (T_{i + 1})", float(row[i]),
+                       f"[{lo:g}, {hi:g}] degrees C, the band of case {i + 1}", "outside the band")
+        if row[N] < 0:
+            v.fail(f"{source} (P)", float(row[N]), "P >= 0 bar", "negative")
+    return x, d
+
+
+def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec | None = None,
+             n: int = 1, seed: int = 0, threads: int | None = None, sample_dt: float | None = None,
+             t0: float = 0.0, record_events: bool = True, record_states: bool = True,
+             progress: bool | None = None, seed_offset: int = 0) -> SimulationResult:
+    """Simulate ``n`` trajectories of the plant on [t0, t_end] seconds.
+
+    Parameters
+    ----------
+    plant : the plant (see :func:`refsync.preset`, :func:`refsync.load_config`).
+    t_end : s, end of the horizon (> t0).
+    init : initial state T_1, ..., T_N (degrees C), P (bar); one row, or one row per trajectory.
+    valves : initial valves (0/1 per case), default all closed (the paper's convention).
+    noise : switching noise; default none (the deterministic hybrid system).
+    n : number of trajectories.
+    seed : integer seed; trajectory r uses child r of ``SeedSequence(seed)`` whatever the
+        number of threads.
+    threads : kernel threads (default all cores).
+    sample_dt : s, record the state every ``sample_dt`` seconds from t0 as well.
+    record_events, record_states : keep the event table (and the state at each event).
+    progress : show a progress bar (default: when stderr is a terminal).
+
+    Returns
+    -------
+    SimulationResult
+    """
+    plant = plant.validated()
+    noise = (noise or NoiseSpec()).validated(plant)
+    eps = noise.eps_array(plant)
+    t0 = v.as_float(t0, "argument t0")
+    t_end = v.in_range(t_end, "t_end", t0, 1e15, lo_open=True)
+    n = v.as_int(n, "n", 1, 10_000_000)
+    seed = v.as_int(seed, "seed", 0)
+    if sample_dt is not None:
+        sample_dt = v.in_range(sample_dt, "sample_dt", 0.0, None, lo_open=True)
+        if (t_end - t0) / sample_dt > 5e8 / n:
+            v.fail("sample_dt", sample_dt, f">= {(t_end - t0) * n / 5e8:g} s for this horizon "
+                   "and n (at most 5e8 samples in all)", "too small")
+    set_threads(threads)
+    x0, d0 = validate_init(plant, init, valves, eps)
+    if x0.shape[0] not in (1, n):
+        v.fail("argument init", x0.shape[0], f"1 or n={n} rows", "a wrong number of rows")
+    arr = plant.as_arrays()
+    N = plant.n_cases
+
+    T = np.ascontiguousarray(np.broadcast_to(x0[:, :N], (n, N)), dtype=np.float64).copy()
+    P = np.ascontiguousarray(np.broadcast_to(x0[:, N], (n,)), dtype=np.float64).copy()
+    valve = np.ascontiguousarray(np.broadcast_to(d0, (n, N))).astype(np.int8).copy()
+    init_x = np.column_stack([T, P])
+    init_v = valve.copy()
+    t = np.full(n, t0)
+    j = np.zeros(n, dtype=np.int64)
+    lev = np.zeros((n, N))
+    lam = np.zeros((n, N))
+    aux = np.zeros((n, N))
+    rng = seed_states(seed, n, seed_offset)
+    ksample = np.zeros(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    clock = CLOCK_CODE[noise.clock]
+    method = METHOD_CODE[noise.method]
+    dt = float(noise.dt or 0.0)
+    K.init_levels(method, clock, eps, lev, aux, rng)
+
+    ev_cap = EVENTS_PER_CALL if record_events else 0
+    nx = N + 1 if record_states else 0
+    ev_t = np.zeros((n, ev_cap))
+    ev_j = np.zeros((n, ev_cap), dtype=np.int64)
+    ev_case = np.zeros((n, ev_cap), dtype=np.int32)
+    ev_valve = np.zeros((n, ev_cap), dtype=np.int8)
+    ev_x = np.zeros((n, ev_cap if record_states else 0, nx))
+    ev_count = np.zeros(n, dtype=np.int64)
+    sdt = float(sample_dt or 0.0)
+    n_samples = int(math.floor((t_end - t0) / sdt)) + 1 if sdt > 0 else 0
+    s_cap = min(SAMPLES_PER_CALL, n_samples) if sdt > 0 else 0
+    sm_x = np.zeros((n, s_cap, N + 1))
+    sm_v = np.zeros((n, s_cap, N), dtype=np.int8)
+    sm_count = np.zeros(n, dtype=np.int64)
+    samples_x = np.zeros((n, n_samples, N + 1)) if sdt > 0 else None
+    samples_v = np.zeros((n, n_samples, N), dtype=np.int8) if sdt > 0 else None
+    sample_written = np.zeros(n, dtype=np.int64)
+
+    chunks = []
+    if progress is None:
+        progress = sys.stderr.isatty()
+    n_chunks = 100 if progress else 1
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_chunks, desc="simulate", unit="chunk", leave=False, file=sys.stderr)
+    kernel_seconds = 0.0
+    for c in range(1, n_chunks + 1):
+        t_stop = t_end if c == n_chunks else t0 + (t_end - t0) * c / n_chunks
+        while True:
+            started = time.perf_counter()
+            K.run_ensemble(t_stop, t_end, t0, method, dt, arr["a"], arr["b"], arr["k"], arr["g"],
+                           arr["f"], arr["m"], arr["T_l"], arr["T_u"], eps, plant.alpha,
+                           plant.beta, clock, t, j, T, P, valve, lev, lam, aux, rng, ksample,
+                           status, record_events, record_states, ev_t, ev_j, ev_case, ev_valve,
+                           ev_x, ev_count, sdt, sm_x, sm_v, sm_count)
+            kernel_seconds += time.perf_counter() - started
+            if record_events and ev_count.any():
+                rows = np.nonzero(ev_count)[0]
+                for r in rows:
+                    cnt = ev_count[r]
+                    chunks.append((r, ev_t[r, :cnt].copy(), ev_j[r, :cnt].copy(),
+                                   ev_case[r, :cnt].copy(), ev_valve[r, :cnt].copy(),
+                                   ev_x[r, :cnt].copy() if record_states else None))
+                ev_count[:] = 0
+            if sdt > 0 and sm_count.any():
+                for r in np.nonzero(sm_count)[0]:
+                    cnt = sm_count[r]
+                    w = sample_written[r]
+                    samples_x[r, w:w + cnt] = sm_x[r, :cnt]
+                    samples_v[r, w:w + cnt] = sm_v[r, :cnt]
+                    sample_written[r] += cnt
+                sm_count[:] = 0
+            if (status == K.ZENO).any():
+                r = int(np.nonzero(status == K.ZENO)[0][0])
+                raise ZenoError(f"trajectory {r}: infinitely many switchings at t = {t[r]:.9g} s "
+                                "(a Zeno execution); allowed: bands of positive width and "
+                                "eps below half the band")
+            if not (status == K.BUFFER_FULL).any():
+                break
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    if not (t >= t_end).all():
+        raise SimulationError("the kernel stopped before t_end; this is a bug")
+
+    events = _events_frame(chunks, N, record_states)
+    samples = None
+    if sdt > 0:
+        samples = _samples_dataset(samples_x, samples_v, t0, sdt, n_samples)
+    provenance = {
+        "package": "refsync", "version": __version__, "preset": plant.name,
+        "plant": plant.to_dict(), "n_cases": N, "epsilon": _eps_repr(eps), "clock": noise.clock,
+        "method": noise.method, "dt": noise.dt, "seed": seed, "seed_offset": seed_offset,
+        "n": n, "t0": t0, "t_end": t_end, "sample_dt": sample_dt,
+        "init": x0.tolist() if x0.shape[0] == 1 else "per trajectory",
+        "init_valves": d0.tolist() if d0.shape[0] == 1 else "per trajectory",
+    }
+    if samples is not None:
+        samples.attrs.update({k: json_attr(v_) for k, v_ in provenance.items()})
+    return SimulationResult(events=events, samples=samples, init=init_x, init_valves=init_v,
+                            final=np.column_stack([T, P]), final_valves=valve.copy(), n_jumps=j.copy(),
+                            provenance=provenance, kernel_seconds=kernel_seconds)
+
+
+def json_attr(x):
+    """NetCDF attributes must be numbers or strings: encode the rest as JSON."""
+    import json
+    if isinstance(x, (int, float, str)) and not isinstance(x, bool):
+        return x
+    return json.dumps(x)
+
+
+def _eps_repr(eps):
+    return float(eps[0]) if np.all(eps == eps[0]) else eps.tolist()
+
+
+def _events_frame(chunks, N, record_states) -> pd.DataFrame:
+    cols = ["trajectory", "t", "j", "case", "valve"] + [f"T_{i}" for i in range(1, N + 1)] + ["P"]
+    if not chunks:
+        df = pd.DataFrame({c: pd.Series(dtype="float64") for c in cols})
+        return df.astype({"trajectory": "int64", "j": "int64", "case": "int32", "valve": "int8"})
+    traj = np.concatenate([np.full(len(c[1]), c[0], dtype=np.int64) for c in chunks])
+    data = {
+        "trajectory": traj,
+        "t": np.concatenate([c[1] for c in chunks]),
+        "j": np.concatenate([c[2] for c in chunks]),
+        "case": np.concatenate([c[3] for c in chunks]).astype(np.int32) + 1,
+        "valve": np.concatenate([c[4] for c in chunks]).astype(np.int8),
+    }
+    if record_states:
+        x = np.concatenate([c[5] for c in chunks])
+        for i in range(N):
+            data[f"T_{i + 1}"] = x[:, i]
+        data["P"] = x[:, N]
+    df = pd.DataFrame(data)
+    return df.sort_values(["trajectory", "j"], kind="stable").reset_index(drop=True)
+
+
+def _samples_dataset(x, valves, t0, sdt, n_samples):
+    import xarray as xr
+    n, _, N1 = x.shape
+    N = N1 - 1
+    times = t0 + sdt * np.arange(n_samples)
+    return xr.Dataset(
+        {
+            "T": (("trajectory", "time", "case"), x[:, :, :N], {"units": "degC",
+                                                                "long_name": "air temperature"}),
+            "P": (("trajectory", "time"), x[:, :, N], {"units": "bar",
+                                                       "long_name": "suction pressure"}),
+            "valve": (("trajectory", "time", "case"), valves, {"long_name": "valve open (delta)"}),
+        },
+        coords={"trajectory": np.arange(n), "time": ("time", times, {"units": "s"}),
+                "case": np.arange(1, N + 1)},
+    )
