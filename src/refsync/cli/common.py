@@ -1,0 +1,117 @@
+"""Options shared by the commands, and their conversion into API objects."""
+from __future__ import annotations
+
+import functools
+import json
+import sys
+
+import click
+import numpy as np
+
+from .. import validation as v
+from ..model.config import load_config
+from ..model.presets import PRESETS, preset as get_preset
+from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
+
+
+def plant_options(f):
+    """--preset, --config, --cases."""
+    @click.option("--preset", "preset_name", default=None, metavar="NAME",
+                  help=f"Parameter set: {', '.join(sorted(PRESETS))} (default paper).")
+    @click.option("--config", "config_path", default=None, metavar="FILE.toml",
+                  help="Parameter set from a TOML file (see docs/config.md).")
+    @click.option("--cases", "n_cases", default=None, metavar="N",
+                  help="Number of display cases (copies of the first case; manifold sized "
+                       "with the plant).")
+    @functools.wraps(f)
+    def wrapper(*args, preset_name, config_path, n_cases, **kwargs):
+        kwargs["plant"] = make_plant(preset_name, config_path, n_cases)
+        return f(*args, **kwargs)
+    return wrapper
+
+
+def make_plant(preset_name, config_path, n_cases):
+    if preset_name is not None and config_path is not None:
+        v.fail("--config", config_path, "either --preset or --config, not both", "given with --preset")
+    if config_path is not None:
+        plant = load_config(config_path, source=f"--config {config_path}")
+        if n_cases is not None:
+            n = v.as_int(n_cases, "--cases", 1, 100_000)
+            if n != plant.n_cases:
+                plant = plant.with_cases(n)
+        return plant
+    name = preset_name or "paper"
+    v.choice(name, "--preset", sorted(PRESETS))
+    n = None if n_cases is None else v.as_int(n_cases, "--cases", 1, 100_000)
+    return get_preset(name, n)
+
+
+def noise_options(f):
+    """--epsilon, --clock, --method, --dt."""
+    @click.option("--epsilon", default="0", metavar="EPS",
+                  help="Half-width of the thickened switching surfaces, degrees C; one value, "
+                       "or one per case separated by commas (default 0: deterministic).")
+    @click.option("--clock", default="distance", metavar="NAME",
+                  help=f"What the hazard is integrated against: {', '.join(CLOCKS)} (default distance).")
+    @click.option("--method", default="exact", metavar="NAME",
+                  help=f"{', '.join(METHODS)}: event-driven exact simulation, or the paper's "
+                       "sampled implementation (needs --dt).")
+    @click.option("--dt", default=None, metavar="S", help="Sampling step of --method sampled, s.")
+    @functools.wraps(f)
+    def wrapper(*args, epsilon, clock, method, dt, **kwargs):
+        kwargs["noise"] = make_noise(epsilon, clock, method, dt)
+        return f(*args, **kwargs)
+    return wrapper
+
+
+def make_noise(epsilon, clock, method, dt) -> NoiseSpec:
+    eps = v.float_list(epsilon, "--epsilon")
+    for e in eps:
+        v.in_range(e, "--epsilon", 0.0, None)
+    v.choice(clock, "--clock", CLOCKS)
+    v.choice(method, "--method", METHODS)
+    if dt is not None:
+        dt = v.in_range(dt, "--dt", 0.0, None, lo_open=True)
+    if method == "sampled" and dt is None:
+        v.fail("--dt", None, "a step > 0 s (required by --method sampled)", "missing")
+    return NoiseSpec(epsilon=eps[0] if len(eps) == 1 else tuple(eps), clock=clock, method=method,
+                     dt=dt)
+
+
+def check_noise(noise: NoiseSpec, plant) -> NoiseSpec:
+    """Validate eps against the plant's bands, naming the flag."""
+    noise.eps_array(plant, source="--epsilon")
+    return noise
+
+
+def horizon(value, source="--t-end", lo=0.0) -> float:
+    return v.in_range(value, source, lo, 1e15, lo_open=True)
+
+
+def echo_json(obj) -> None:
+    """Print strict JSON (NaN and infinities become null)."""
+    click.echo(json.dumps(_finite(obj), indent=2, default=_default, allow_nan=False))
+
+
+def _finite(o):
+    if isinstance(o, dict):
+        return {k: _finite(x) for k, x in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(x) for x in o]
+    if isinstance(o, (float, np.floating)) and not np.isfinite(o):
+        return None
+    if isinstance(o, np.ndarray):
+        return _finite(o.tolist())
+    return o
+
+
+def _default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def progress_wanted() -> bool:
+    return sys.stderr.isatty()
