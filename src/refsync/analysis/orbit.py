@@ -217,9 +217,15 @@ def _orbit_by_section(plant: Plant, max_periods: int = 4000) -> OrbitResult:
     mult = float(np.median(ratios[-5:])) if len(ratios) else 0.0
     closes = between[between["valve"] == 0]
     cut = closes.iloc[-1] if len(closes) else between.iloc[-1]
+    # States read off switchings sit on a facet up to rounding (1e-17 K): clip into the bands
+    # so that they are valid initial states.
+    lo = np.array([cc.T_l for cc in plant.cases] + [0.0])
+    hi = np.array([cc.T_u for cc in plant.cases] + [np.inf])
+    cut_state = np.clip(cut[cols].to_numpy(float), lo, hi)
     return OrbitResult(
         preset=plant.name, n_cases=N, period_s=period,
-        cut_out_state=[float(x) for x in cut[cols]], cut_in_state=[float(x) for x in X[k]],
+        cut_out_state=[float(x) for x in cut_state],
+        cut_in_state=[float(x) for x in np.clip(X[k], lo, hi)],
         peak_pressure=float(between["P"].max()), open_duration_s=float("nan"),
         jumps_per_period=int(len(between)), transitions_per_period=int(between["t"].round(9).nunique()),
         multiplier=mult, offset_multiplier=mult, pressure_multiplier=float("nan"),

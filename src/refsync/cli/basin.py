@@ -26,7 +26,9 @@ def command(plant, pressure, grid, horizon_, tol, threads, out, overwrite, as_js
     grid = v.as_int(grid, "--grid", 2, 1000)
     horizon_ = horizon(horizon_, "--horizon")
     tol = v.in_range(tol, "--tol", 0.0, None, lo_open=True)
-    threads = None if threads is None else v.as_int(threads, "--threads", 1, 1024)
+    from ..simulation import set_threads
+    set_threads(threads, "--threads")
+    threads = None
     if plant.n_cases < 2:
         v.fail("--cases", plant.n_cases, "at least 2 cases for a basin", "too few")
     out = ensure_dir(out)

@@ -32,7 +32,9 @@ def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, out,
     t_end = horizon(t_end)
     n = v.as_int(n, "--n", 1, 10_000_000)
     seed = v.as_int(seed, "--seed", 0)
-    threads = None if threads is None else v.as_int(threads, "--threads", 1, 1024)
+    from ..simulation import set_threads
+    set_threads(threads, "--threads")
+    threads = None
     sample_dt = None if sample_dt is None else v.in_range(sample_dt, "--sample-dt", 0.0, None,
                                                           lo_open=True)
     N = plant.n_cases

@@ -1,0 +1,342 @@
+"""Prevalence of synchronization f(eps): the share of synchronized pressure peaks under
+switching noise, with a 95 % confidence interval across trajectories.
+
+:func:`estimate_prevalence` simulates ``n`` trajectories of the noisy system
+(:func:`refsync.simulate`, exact event-driven method by default) from the synchronized orbit's
+cut-out state (the paper's (0, 0, 15.23), valves closed) and computes, per trajectory, one of
+the measures of :mod:`refsync.analysis.sync`:
+
+* ``peak`` (default): the share of synchronized cooling-episode peaks (measure (a));
+* ``overlap``: the share of time valves are open together relative to the synchronized orbit
+  (measure (b));
+* ``phase``: the time-averaged Kuramoto order parameter of the opening phases (measure (c)).
+
+``f`` is the mean of the per-trajectory values (each trajectory weighs the same; over the
+same horizon they hold nearly the same number of peaks).
+
+Confidence interval (``ci_method``):
+
+* ``"t"`` (default): Student-t on the per-trajectory values,
+  f +- t_{0.975, n-1} s / sqrt(n), clipped to [0, 1] for ``peak`` and ``phase`` (shares) and
+  below at 0 for ``overlap``. Trajectories are independent (one random stream each), so the
+  per-trajectory values are i.i.d.; the t interval's coverage is checked on synthetic Beta and
+  Bernoulli values in ``tests/test_prevalence.py``.
+* ``"bca"``: the bias-corrected accelerated bootstrap (:func:`scipy.stats.bootstrap`, 9999
+  resamples, seeded by ``seed``), clipped the same way.
+
+When every per-trajectory value is the same (for instance f = 1 for all trajectories at
+eps = 0) the interval is [f, f]; with a single usable trajectory it is undefined (NaN, null in
+JSON). A trajectory with no complete cooling episode in the counted window has no value and is
+left out (``n_valid`` counts the others).
+
+:func:`prevalence_curve` runs a grid of eps with the **same seed and seed_offset for every
+eps** (common random numbers): trajectory r draws the same exponential variables at every eps,
+which makes differences between neighbouring eps far less noisy than independent seeds would
+and the curve smoother; the intervals are still per eps and valid marginally.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import validation as v
+from ..model.parameters import Plant
+from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
+from .sync import (METRICS, DwellTimes, dwell_times, orbit_pair_open_share, orbit_start,
+                   sync_measure)
+
+CI_METHODS = ("t", "bca")
+BATCH = 256  # trajectories simulated at once: bounds the memory of the event tables
+
+
+@dataclass
+class PrevalenceResult:
+    """f(eps) at one eps.
+
+    Attributes
+    ----------
+    epsilon : degrees C, half-width of the thickened surfaces (float, or one per case).
+    f : mean over trajectories of the per-trajectory measure.
+    ci_low, ci_high : the confidence interval of f (``confidence``, default 95 %).
+    n : trajectories simulated; ``n_valid`` those with a value.
+    t_end : s, horizon; ``burn_in`` s, start of the counted window.
+    clock : noise clock; ``method`` noise method.
+    metric : ``peak``, ``overlap`` or ``phase``.
+    per_trajectory : the per-trajectory values.
+    dwell : dwell-time summaries (s) of the peak classification (see
+        :meth:`refsync.analysis.sync.DwellTimes.summary`); ``dwell_times`` the distributions.
+    levels : the peak levels (bar) used; ``overlap_reference`` the orbit's pair-open share.
+    seed, seed_offset : the random streams (trajectory r uses child seed_offset + r of seed).
+    """
+
+    epsilon: float | list
+    f: float
+    ci_low: float
+    ci_high: float
+    n: int
+    n_valid: int
+    t_end: float
+    burn_in: float
+    clock: str
+    method: str
+    metric: str
+    ci_method: str
+    confidence: float
+    per_trajectory: np.ndarray
+    dwell: dict
+    dwell_times: DwellTimes
+    levels: dict
+    overlap_reference: float | None
+    seed: int
+    seed_offset: int
+    preset: str
+    n_peaks: int
+    kernel_seconds: float
+    wall_seconds: float
+    init: list = field(default_factory=list)
+
+    def to_dict(self, per_trajectory: bool = True) -> dict:
+        """JSON-ready dict: plain Python numbers, NaN (an undefined value) as None."""
+        d = {
+            "epsilon": self.epsilon, "f": self.f, "ci_low": self.ci_low, "ci_high": self.ci_high,
+            "n": self.n, "n_valid": self.n_valid, "t_end": self.t_end, "burn_in": self.burn_in,
+            "clock": self.clock, "method": self.method, "metric": self.metric,
+            "ci_method": self.ci_method, "confidence": self.confidence, "seed": self.seed,
+            "seed_offset": self.seed_offset, "preset": self.preset, "n_peaks": self.n_peaks,
+            "dwell": dict(self.dwell), "levels": dict(self.levels),
+            "overlap_reference": self.overlap_reference, "init": list(self.init),
+            "kernel_seconds": self.kernel_seconds, "wall_seconds": self.wall_seconds,
+        }
+        if per_trajectory:
+            d["per_trajectory"] = [float(x) for x in self.per_trajectory]
+        return _json_ready(d)
+
+
+def _json_ready(o):
+    if isinstance(o, dict):
+        return {k: _json_ready(x) for k, x in o.items()}
+    if isinstance(o, (list, tuple, np.ndarray)):
+        return [_json_ready(x) for x in o]
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (int, np.integer)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    return o
+
+
+def confidence_interval(values, method: str = "t", confidence: float = 0.95,
+                        upper: float | None = 1.0, seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high) of i.i.d. per-trajectory values (NaN ignored); see the module
+    docstring. ``upper`` clips the interval above (None: no upper clip); 0 clips below."""
+    from scipy import stats
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(np.mean(x))
+    if len(x) < 2:
+        return mean, math.nan, math.nan
+    if np.all(x == x[0]):
+        return mean, mean, mean
+    if method == "t":
+        half = stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x))
+        lo, hi = mean - half, mean + half
+    elif method == "bca":
+        res = stats.bootstrap((x,), np.mean, confidence_level=confidence, method="BCa",
+                              n_resamples=9999, random_state=np.random.default_rng(seed))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            return confidence_interval(x, "t", confidence, upper)
+    else:
+        v.choice(method, "argument ci_method", CI_METHODS)
+    lo = max(lo, 0.0)
+    if upper is not None:
+        hi = min(hi, upper)
+    return mean, float(lo), float(hi)
+
+
+def _noise(noise, clock: str | None = None) -> NoiseSpec:
+    if isinstance(noise, NoiseSpec):
+        return noise
+    if isinstance(noise, (list, tuple, np.ndarray)):
+        eps = tuple(float(e) for e in noise)
+    else:
+        eps = v.in_range(noise, "argument noise (epsilon)", 0.0, None)
+    return NoiseSpec(epsilon=eps, clock=clock or "distance")
+
+
+def _context(plant: Plant, metric: str, orbit=None, levels=None, overlap_reference=None):
+    """The orbit, peak levels and overlap reference a prevalence estimate needs. They depend on
+    the plant only and are cached per plant (a sweep calls :func:`estimate_prevalence` many
+    times with the same plant)."""
+    try:
+        hash(plant)
+        refs, overlap = _references, _overlap_reference
+    except TypeError:  # a plant built with unhashable fields: no cache
+        refs, overlap = _references.__wrapped__, _overlap_reference.__wrapped__
+    if orbit is None or levels is None:
+        c_orbit, c_levels = refs(plant)
+        orbit = orbit if orbit is not None else c_orbit
+        levels = levels if levels is not None else c_levels
+    if metric == "overlap" and overlap_reference is None:
+        overlap_reference = overlap(plant)
+    return orbit, levels, overlap_reference
+
+
+@functools.lru_cache(maxsize=64)
+def _references(plant: Plant):
+    from .levels import peak_levels
+    from .orbit import find_orbit
+    orbit = find_orbit(plant)
+    return orbit, peak_levels(plant, orbit)
+
+
+@functools.lru_cache(maxsize=64)
+def _overlap_reference(plant: Plant) -> float:
+    return orbit_pair_open_share(plant, _references(plant)[0])
+
+
+def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, seed: int = 1,
+                        init=None, burn_in: float = 0.0, metric: str = "peak",
+                        threads: int | None = None, seed_offset: int = 0, *, valves=None,
+                        ci_method: str = "t", confidence: float = 0.95, orbit=None, levels=None,
+                        overlap_reference=None) -> PrevalenceResult:
+    """Estimate the prevalence of synchronization f at one noise level.
+
+    Parameters
+    ----------
+    plant : the plant (at least two cases).
+    noise : a :class:`~refsync.noise.thickening.NoiseSpec`, or eps (degrees C; distance clock).
+    n : number of trajectories (>= 1).
+    t_end : s, horizon [0, t_end] (finite, > 0).
+    seed : seed of the random streams; ``seed_offset`` the index of the first trajectory's stream.
+    init : initial state T_1..T_N (degrees C), P (bar); default the synchronized orbit's cut-out
+        state (0, 0, 15.23 for the paper preset), valves closed (``valves`` to change them).
+    burn_in : s, count only episodes peaking (and time) in [burn_in, t_end]; 0 <= burn_in < t_end.
+    metric : ``peak``, ``overlap`` or ``phase`` (see :mod:`refsync.analysis.sync`).
+    threads : kernel threads (default all cores).
+    ci_method : ``t`` (Student-t, default) or ``bca`` (bootstrap); ``confidence`` its level.
+    orbit, levels, overlap_reference : precomputed reference quantities (optional).
+
+    Returns
+    -------
+    PrevalenceResult
+    """
+    from ..simulation import simulate
+    started = time.perf_counter()
+    plant = plant.validated()
+    metric = v.choice(metric, "argument metric", METRICS)
+    ci_method = v.choice(ci_method, "argument ci_method", CI_METHODS)
+    confidence = v.in_range(confidence, "argument confidence", 0.0, 1.0, lo_open=True, hi_open=True)
+    n = v.as_int(n, "argument n", 1, 10_000_000)
+    t_end = v.in_range(t_end, "argument t_end", 0.0, 1e15, lo_open=True)
+    burn_in = v.in_range(burn_in, "argument burn_in", 0.0, t_end, hi_open=True)
+    seed = v.as_int(seed, "argument seed", 0)
+    seed_offset = v.as_int(seed_offset, "argument seed_offset", 0)
+    noise = _noise(noise).validated(plant)
+    if plant.n_cases < 2:
+        v.fail("plant", plant.n_cases, "at least 2 display cases (a synchronization measure)",
+               "too few cases")
+    orbit, levels, overlap_reference = _context(plant, metric, orbit, levels, overlap_reference)
+    if init is None:
+        init = orbit_start(plant, orbit)
+    values, dwell_parts, kernel, n_peaks = [], [], 0.0, 0
+    for lo in range(0, n, BATCH):
+        m = min(BATCH, n - lo)
+        run = simulate(plant, t_end, init if np.ndim(init) == 1 or np.shape(init)[0] == 1
+                       else np.asarray(init)[lo:lo + m], valves=valves, noise=noise, n=m, seed=seed,
+                       threads=threads, seed_offset=seed_offset + lo, progress=False)
+        kernel += run.kernel_seconds
+        vals, episodes = sync_measure(run, metric, t_end, levels=levels,
+                                      overlap_reference=overlap_reference, burn_in=burn_in)
+        values.append(vals)
+        dwell_parts.append(dwell_times(episodes, levels, t_end, burn_in))
+    per = np.concatenate(values)
+    dwell = _merge_dwell(dwell_parts)
+    n_peaks = dwell.n_sync_peaks + dwell.n_desync_peaks
+    upper = None if metric == "overlap" else 1.0
+    f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, upper, seed)
+    eps = noise.eps_array(plant)
+    return PrevalenceResult(
+        epsilon=float(eps[0]) if np.all(eps == eps[0]) else eps.tolist(), f=f, ci_low=ci_lo,
+        ci_high=ci_hi, n=n, n_valid=int(np.isfinite(per).sum()), t_end=t_end, burn_in=burn_in,
+        clock=noise.clock, method=noise.method, metric=metric, ci_method=ci_method,
+        confidence=confidence, per_trajectory=per, dwell=dwell.summary(), dwell_times=dwell,
+        levels=levels.to_dict(), overlap_reference=overlap_reference, seed=seed,
+        seed_offset=seed_offset, preset=plant.name, n_peaks=int(n_peaks), kernel_seconds=kernel,
+        wall_seconds=time.perf_counter() - started,
+        init=np.asarray(init, dtype=float).tolist())
+
+
+def _merge_dwell(parts: list[DwellTimes]) -> DwellTimes:
+    if len(parts) == 1:
+        return parts[0]
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    return DwellTimes(sync_s=cat("sync_s"), desync_s=cat("desync_s"), sync_peaks=cat("sync_peaks"),
+                      desync_peaks=cat("desync_peaks"), censored_sync_s=cat("censored_sync_s"),
+                      censored_desync_s=cat("censored_desync_s"),
+                      n_sync_peaks=sum(p.n_sync_peaks for p in parts),
+                      n_desync_peaks=sum(p.n_desync_peaks for p in parts), meta=parts[0].meta)
+
+
+def validate_epsilons(epsilons, plant: Plant, source: str = "argument epsilons") -> list[float]:
+    """A non-empty, strictly increasing list of eps (degrees C), each in [0, half the narrowest
+    band) and below the closed-case margin b/a - T_u."""
+    eps = v.float_list(epsilons, source)
+    for e in eps:
+        NoiseSpec(epsilon=e).eps_array(plant, source=source)
+    for a, b in zip(eps, eps[1:]):
+        if b == a:
+            v.fail(source, b, "distinct values (no duplicates)", "duplicated")
+        if b < a:
+            v.fail(source, ",".join(f"{x:g}" for x in eps), "an increasing list", "not sorted")
+    return eps
+
+
+def prevalence_curve(plant: Plant, epsilons, clock: str = "distance", n: int = 20,
+                     t_end: float = 2e5, seed: int = 1, init=None, burn_in: float = 0.0,
+                     metric: str = "peak", threads: int | None = None, seed_offset: int = 0, *,
+                     method: str = "exact", dt: float | None = None, ci_method: str = "t",
+                     confidence: float = 0.95, source: str = "argument epsilons",
+                     progress=None) -> list[PrevalenceResult]:
+    """f(eps) on a grid of eps (degrees C, strictly increasing), one
+    :class:`PrevalenceResult` each, with common random numbers (the same ``seed`` and
+    ``seed_offset`` at every eps; see the module docstring). ``clock``, ``method`` and ``dt``
+    define the noise; the other arguments are those of :func:`estimate_prevalence`.
+    ``progress`` is called with each result as it is done."""
+    plant = plant.validated()
+    eps = validate_epsilons(epsilons, plant, source)
+    v.choice(clock, "argument clock", CLOCKS)
+    v.choice(method, "argument method", METHODS)
+    metric = v.choice(metric, "argument metric", METRICS)
+    if plant.n_cases < 2:
+        v.fail("plant", plant.n_cases, "at least 2 display cases (a synchronization measure)",
+               "too few cases")
+    orbit, levels, ref = _context(plant, metric)
+    out = []
+    for e in eps:
+        res = estimate_prevalence(plant, NoiseSpec(epsilon=e, clock=clock, method=method, dt=dt),
+                                  n=n, t_end=t_end, seed=seed, init=init, burn_in=burn_in,
+                                  metric=metric, threads=threads, seed_offset=seed_offset,
+                                  ci_method=ci_method, confidence=confidence, orbit=orbit,
+                                  levels=levels, overlap_reference=ref)
+        out.append(res)
+        if progress is not None:
+            progress(res)
+    return out
+
+
+def non_increasing_within_ci(results: list[PrevalenceResult]) -> bool:
+    """True when f is non-increasing over the grid within the intervals: for every pair of eps
+    i < j the interval at j does not lie entirely above the interval at i."""
+    for i, a in enumerate(results):
+        for b in results[i + 1:]:
+            if b.ci_low > a.ci_high:
+                return False
+    return True

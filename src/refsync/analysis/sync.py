@@ -1,0 +1,393 @@
+"""Synchronization measures computed from a switching-event table.
+
+The input is :attr:`refsync.results.simulation_result.SimulationResult.events` (one row per
+switching: ``trajectory``, ``t`` s, ``j``, ``case`` 1-based, ``valve`` the new delta, and the
+state ``T_1..T_N`` degrees C, ``P`` bar at the switching). Three measures:
+
+(a) **Pressure peaks** (the default). A *cooling episode* is a maximal interval during which at
+    least one valve is open: it starts at an opening while all valves are closed and ends at the
+    closing that leaves all valves closed. Between switchings dP/dt = -alpha P + beta +
+    sum_i m_i delta_i, so P relaxes monotonically towards a constant and the episode's maximum
+    of P is attained at one of its switchings; the *peak* is therefore computed exactly as the
+    largest P over the episode's events. (For the presets P stays below (beta + m) / alpha
+    while any valve is open, so P rises throughout and the peak is P at the last closing;
+    ``tests/test_sync.py`` checks that the two agree on simulated runs.) An episode is
+    *synchronized* when its peak is closer to the synchronized orbit's peak than to the
+    single-case peak (:mod:`refsync.analysis.levels`). Per trajectory, f = share of
+    synchronized episodes among the complete episodes whose peak time lies in
+    [burn_in, t_end].
+
+(b) **Overlap.** The share of time during which valves are open together, relative to the
+    synchronized orbit's: with n(t) the number of open valves,
+    ``overlap = mean_t [C(n(t), 2) / C(N, 2)] / (t_open / T_p)`` on [burn_in, t_end], where
+    t_open / T_p is the same time average on the synchronized orbit (for identical cases its
+    open time per period over its period). C(n, 2) / C(N, 2) is the share of pairs of cases
+    open together, so for N = 2 this is the time both valves are open. The reference is the
+    average over 20 whole periods of the orbit from its cut-out state, so the measure is 1 on
+    the synchronized orbit over whole periods (a horizon ending part-way through a period
+    lowers it by at most one period over the horizon: 0.9997 for 2e5 s of the paper preset),
+    0 when the cases never overlap, and it can exceed 1 slightly when noise lengthens the
+    open intervals.
+
+(c) **Phase order parameter.** Each case i gets a phase theta_i(t) that increases by 2 pi
+    between its successive openings, linearly interpolated in time; the Kuramoto order
+    parameter R(t) = |(1 / N) sum_i exp(i theta_i(t))| is averaged over the interval on which
+    every phase is defined (from the latest first opening, and burn_in, to the earliest last
+    opening, and t_end), exactly per piece with 4-point Gauss-Legendre quadrature between the
+    merged opening times (the phases are linear there). R = 1 on the synchronized orbit;
+    for N = 2 cases opening at a fixed lag L in a period T_p, R = |cos(pi L / T_p)|.
+
+**Dwell times.** The peak classification splits each trajectory's complete episodes into
+runs of consecutive synchronized or desynchronized episodes (*dwell episodes*). A dwell
+episode lasts from its first cooling episode's start to the start of the next dwell episode,
+in seconds, so the dwell times of one trajectory tile its time from its first episode. The
+last dwell episode of each trajectory is cut by t_end (right-censored): it is reported apart
+and left out of the distributions.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from ..errors import InputError
+
+# 4-point Gauss-Legendre rule on [-1, 1]: exact for polynomials of degree 7, so the error of
+# R averaged over a piece between openings is far below the reported precision.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
+
+EPISODE_COLUMNS = ["trajectory", "start_s", "end_s", "peak_P", "peak_t", "P_start",
+                   "n_opened", "n_open_max", "complete", "initial"]
+
+
+def _n_cases(events: pd.DataFrame, n_cases) -> int:
+    if n_cases is not None:
+        return int(n_cases)
+    cols = [c for c in events.columns if c.startswith("T_")]
+    if cols:
+        return len(cols)
+    return int(events["case"].max()) if len(events) else 1
+
+
+def _initial_valves(events: pd.DataFrame, n_traj: int, N: int, init_valves) -> np.ndarray:
+    """(n_traj, N) valves at t0: given, or inferred from each case's first switching (a case
+    whose first switching closes it was open)."""
+    if init_valves is not None:
+        d = np.atleast_2d(np.asarray(init_valves, dtype=np.int64))
+        return np.broadcast_to(d, (n_traj, N)).copy()
+    d = np.zeros((n_traj, N), dtype=np.int64)
+    if len(events):
+        first = events.drop_duplicates(["trajectory", "case"], keep="first")
+        tr = first["trajectory"].to_numpy()
+        ok = tr < n_traj
+        d[tr[ok], first["case"].to_numpy()[ok] - 1] = 1 - first["valve"].to_numpy()[ok]
+    return d
+
+
+def _trajectory_count(events, n_trajectories) -> int:
+    if n_trajectories is not None:
+        return int(n_trajectories)
+    return int(events["trajectory"].max()) + 1 if len(events) else 1
+
+
+def _open_counts(events: pd.DataFrame, n_traj: int, N: int, init_valves):
+    """Arrays of the sorted events and the number of open valves after each event."""
+    ev = events.sort_values(["trajectory", "j"], kind="stable") if len(events) else events
+    tr = ev["trajectory"].to_numpy(np.int64)
+    step = np.where(ev["valve"].to_numpy() == 1, 1, -1).astype(np.int64)
+    d0 = _initial_valves(ev, n_traj, N, init_valves)
+    n0 = d0.sum(axis=1)
+    csum = np.cumsum(step)
+    # Per-trajectory cumulative sum: subtract the running sum before each trajectory's start.
+    first = np.ones(len(tr), dtype=bool)
+    first[1:] = tr[1:] != tr[:-1]
+    starts = np.nonzero(first)[0]
+    before = np.zeros(len(tr), dtype=np.int64)
+    if len(tr):
+        seg = np.cumsum(first) - 1
+        base = (csum - step)[starts]
+        before = base[seg]
+    n_open = n0[tr] + csum - before if len(tr) else np.zeros(0, np.int64)
+    return ev, tr, n_open, n0, first
+
+
+def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
+                     n_trajectories: int | None = None, init_valves=None, t0: float = 0.0,
+                     init_P=None) -> pd.DataFrame:
+    """The cooling episodes of each trajectory (see the module docstring).
+
+    Parameters
+    ----------
+    events : the event table (needs ``P``: simulate with ``record_states=True``).
+    n_cases : number of cases N (default: from the ``T_i`` columns).
+    n_trajectories : number of trajectories (default: from the table).
+    init_valves : valves at t0, shape (N,) or (n, N); default inferred from the events.
+    t0 : s, start of the horizon (start of an episode already in progress at t0).
+    init_P : bar, pressure at t0 (scalar or per trajectory), counted in the peak of an episode
+        in progress at t0.
+
+    Returns
+    -------
+    DataFrame, one row per episode: ``trajectory``, ``start_s``, ``end_s`` (s; NaN if still in
+    progress at the end), ``peak_P`` (bar), ``peak_t`` (s), ``P_start`` (bar at the first
+    opening), ``n_opened`` (openings in the episode), ``n_open_max`` (most valves open at
+    once), ``complete`` (ended before the horizon), ``initial`` (in progress at t0).
+    """
+    N = _n_cases(events, n_cases)
+    n_traj = _trajectory_count(events, n_trajectories)
+    if len(events) == 0:
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in EPISODE_COLUMNS})
+    if "P" not in events.columns:
+        raise InputError("events: the table has no column 'P'; allowed: an event table with "
+                         "the states (simulate with record_states=True)")
+    ev, tr, n_open, n0, first = _open_counts(events, n_traj, N, init_valves)
+    t = ev["t"].to_numpy(float)
+    P = ev["P"].to_numpy(float)
+    opening = ev["valve"].to_numpy() == 1
+    n_before = n_open - np.where(opening, 1, -1)
+    # An episode starts at an opening made while all valves were closed, or at a trajectory's
+    # first event when valves were already open at t0.
+    start = (opening & (n_before == 0)) | (first & (n0[tr] > 0))
+    idx = np.nonzero(start)[0]
+    last = np.append(idx[1:], len(t)) - 1
+    peak = np.maximum.reduceat(P, idx)
+    initial = first[idx] & (n0[tr[idx]] > 0)
+    if init_P is not None and initial.any():
+        ip = np.broadcast_to(np.asarray(init_P, dtype=float), (n_traj,))
+        peak = np.where(initial, np.maximum(peak, ip[tr[idx]]), peak)
+    seg = np.cumsum(start) - 1
+    pos = np.arange(len(t))
+    at_peak = np.where(P == peak[seg], pos, len(t))
+    peak_i = np.minimum.reduceat(at_peak, idx)
+    complete = n_open[last] == 0
+    return pd.DataFrame({
+        "trajectory": tr[idx],
+        "start_s": np.where(initial, t0, t[idx]),
+        "end_s": np.where(complete, t[last], np.nan),
+        "peak_P": peak,
+        "peak_t": np.where(peak_i < len(t), t[np.minimum(peak_i, len(t) - 1)], t0),
+        "P_start": P[idx],
+        "n_opened": np.add.reduceat(opening.astype(np.int64), idx),
+        "n_open_max": np.maximum.reduceat(n_open, idx),
+        "complete": complete,
+        "initial": initial,
+    })
+
+
+def classify_episodes(episodes: pd.DataFrame, levels) -> np.ndarray:
+    """Boolean array: each episode's peak is closer to ``levels.sync`` than ``levels.single``."""
+    return levels.is_synchronized(episodes["peak_P"].to_numpy(float))
+
+
+def _counted(episodes: pd.DataFrame, burn_in: float, t_end: float | None) -> pd.DataFrame:
+    keep = episodes["complete"].to_numpy(bool) & (episodes["peak_t"].to_numpy(float) >= burn_in)
+    if t_end is not None:
+        keep &= episodes["peak_t"].to_numpy(float) <= t_end
+    return episodes[keep]
+
+
+def peak_share(episodes: pd.DataFrame, levels, n_trajectories: int, burn_in: float = 0.0,
+               t_end: float | None = None) -> np.ndarray:
+    """Measure (a): per trajectory, the share of synchronized peaks among the complete
+    episodes peaking in [burn_in, t_end] s (NaN for a trajectory with none)."""
+    ep = _counted(episodes, burn_in, t_end)
+    tr = ep["trajectory"].to_numpy(np.int64)
+    sync = classify_episodes(ep, levels)
+    total = np.bincount(tr, minlength=n_trajectories).astype(float)
+    hits = np.bincount(tr, weights=sync.astype(float), minlength=n_trajectories)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, hits / np.maximum(total, 1), np.nan)[:n_trajectories]
+
+
+def pair_open_share(events: pd.DataFrame, n_cases: int, t_end: float, *, burn_in: float = 0.0,
+                    t0: float = 0.0, n_trajectories: int | None = None,
+                    init_valves=None) -> np.ndarray:
+    """Per trajectory, the time average on [max(t0, burn_in), t_end] s of C(n(t), 2) / C(N, 2),
+    the share of pairs of cases open together (unnormalized measure (b))."""
+    N = int(n_cases)
+    if N < 2:
+        raise InputError(f"plant: {N!r} display case is too few for the overlap measure; "
+                         "allowed: at least 2 cases")
+    n_traj = _trajectory_count(events, n_trajectories)
+    lo = max(t0, burn_in)
+    if not t_end > lo:
+        raise InputError(f"argument burn_in: {burn_in!r} is not below t_end; allowed: "
+                         f"burn_in < t_end = {t_end:g} s")
+    out = np.zeros(n_traj)
+    n0 = _initial_valves(events, n_traj, N, init_valves).sum(axis=1)
+    if len(events):
+        ev, tr, n_open, _, _ = _open_counts(events, n_traj, N, init_valves)
+        t = ev["t"].to_numpy(float)
+        bounds = np.searchsorted(tr, np.arange(n_traj + 1))
+    pairs = N * (N - 1) / 2.0
+    for r in range(n_traj):
+        if len(events):
+            a, b = bounds[r], bounds[r + 1]
+            times = np.concatenate([[t0], t[a:b], [t_end]])
+            counts = np.concatenate([[n0[r]], n_open[a:b]])
+        else:
+            times, counts = np.array([t0, t_end]), np.array([n0[r]])
+        dt = np.diff(np.clip(times, lo, t_end))
+        out[r] = float(np.sum(counts * (counts - 1) / 2.0 * dt)) / pairs / (t_end - lo)
+    return out
+
+
+def orbit_start(plant, orbit) -> list[float]:
+    """The synchronized orbit's cut-out state (degrees C, bar), each T_i clipped to its band
+    (the orbit's root finding can leave T_i = T_l - 1e-17)."""
+    x = [float(t) for t in orbit.cut_out_state]
+    for i, c in enumerate(plant.cases):
+        x[i] = min(max(x[i], c.T_l), c.T_u)
+    return x
+
+
+def orbit_pair_open_share(plant, orbit=None, periods: int = 20) -> float:
+    """Measure (b)'s reference: the share of pairs open together, averaged over ``periods``
+    whole periods of the synchronized orbit from its cut-out state (deterministic run)."""
+    from ..simulation import simulate
+    from .orbit import find_orbit
+    orbit = orbit if orbit is not None else find_orbit(plant)
+    horizon = periods * orbit.period_s
+    run = simulate(plant, horizon, [orbit_start(plant, orbit)], progress=False)
+    return float(pair_open_share(run.events, plant.n_cases, horizon, n_trajectories=1,
+                                 init_valves=run.init_valves)[0])
+
+
+def phase_order(events: pd.DataFrame, n_cases: int, t_end: float, *, burn_in: float = 0.0,
+                n_trajectories: int | None = None, return_series: bool = False):
+    """Measure (c): per trajectory, the time-averaged Kuramoto order parameter R (0..1) of the
+    phases defined by each case's openings (NaN when a case opens fewer than twice in
+    the window or the window is empty). With ``return_series`` also returns, per trajectory,
+    the quadrature nodes (s) and R there."""
+    N = int(n_cases)
+    n_traj = _trajectory_count(events, n_trajectories)
+    out = np.full(n_traj, np.nan)
+    series = [(np.zeros(0), np.zeros(0)) for _ in range(n_traj)]
+    if len(events) == 0:
+        return (out, series) if return_series else out
+    opens = events[events["valve"].to_numpy() == 1]
+    by_traj = {r: g for r, g in opens.groupby("trajectory", sort=True)}
+    for r in range(n_traj):
+        g = by_traj.get(r)
+        if g is None:
+            continue
+        tc = [np.sort(g["t"].to_numpy(float)[g["case"].to_numpy() == i + 1]) for i in range(N)]
+        if any(len(x) < 2 for x in tc):
+            continue
+        lo = max(burn_in, max(x[0] for x in tc))
+        hi = min(t_end, min(x[-1] for x in tc))
+        if not hi > lo:
+            continue
+        br = np.unique(np.concatenate([[lo, hi]] + [x[(x > lo) & (x < hi)] for x in tc]))
+        left, width = br[:-1], np.diff(br)
+        nodes = (left[:, None] + 0.5 * width[:, None] * (_GL_X[None, :] + 1.0)).ravel()
+        weights = (0.5 * width[:, None] * _GL_W[None, :]).ravel()
+        z = np.zeros(nodes.size, dtype=complex)
+        for x in tc:
+            theta = np.interp(nodes, x, 2.0 * np.pi * np.arange(len(x)))
+            z += np.exp(1j * theta)
+        R = np.abs(z) / N
+        out[r] = float(np.sum(R * weights) / (hi - lo))
+        series[r] = (nodes, R)
+    return (out, series) if return_series else out
+
+
+@dataclass
+class DwellTimes:
+    """Dwell times (s) of synchronized and desynchronized runs of cooling episodes.
+
+    Attributes
+    ----------
+    sync_s, desync_s : s, lengths of the complete synchronized / desynchronized dwell episodes
+        of all trajectories (the distributions).
+    sync_peaks, desync_peaks : number of cooling episodes in each of those dwell episodes.
+    censored_sync_s, censored_desync_s : s, the last dwell episode of each trajectory, cut by
+        t_end (lower bounds on their lengths).
+    n_sync_peaks, n_desync_peaks : synchronized / desynchronized cooling episodes counted.
+    """
+
+    sync_s: np.ndarray
+    desync_s: np.ndarray
+    sync_peaks: np.ndarray
+    desync_peaks: np.ndarray
+    censored_sync_s: np.ndarray
+    censored_desync_s: np.ndarray
+    n_sync_peaks: int
+    n_desync_peaks: int
+    meta: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """Summaries in seconds: mean, median, 90th percentile and max of each distribution,
+        the number of complete dwell episodes, the censored ones and the peak counts."""
+        out = {}
+        for name, x, c in (("sync", self.sync_s, self.censored_sync_s),
+                           ("desync", self.desync_s, self.censored_desync_s)):
+            have = len(x) > 0
+            out[f"{name}_mean_s"] = float(np.mean(x)) if have else float("nan")
+            out[f"{name}_median_s"] = float(np.median(x)) if have else float("nan")
+            out[f"{name}_p90_s"] = float(np.percentile(x, 90)) if have else float("nan")
+            out[f"{name}_max_s"] = float(np.max(x)) if have else float("nan")
+            out[f"n_{name}_episodes"] = int(len(x))
+            out[f"n_{name}_censored"] = int(len(c))
+            out[f"{name}_censored_max_s"] = float(np.max(c)) if len(c) else float("nan")
+        out["n_sync_peaks"] = int(self.n_sync_peaks)
+        out["n_desync_peaks"] = int(self.n_desync_peaks)
+        return out
+
+
+def dwell_times(episodes: pd.DataFrame, levels, t_end: float, burn_in: float = 0.0) -> DwellTimes:
+    """Dwell times of the peak classification (see the module docstring); ``t_end`` (s) ends
+    the censored last dwell episode of each trajectory."""
+    ep = _counted(episodes, burn_in, t_end)
+    tr = ep["trajectory"].to_numpy(np.int64)
+    start = ep["start_s"].to_numpy(float)
+    sync = classify_episodes(ep, levels)
+    parts = {k: [] for k in ("sync", "desync", "sync_n", "desync_n", "c_sync", "c_desync")}
+    if len(ep):
+        # A new dwell episode begins at each change of label or of trajectory.
+        new = np.ones(len(ep), dtype=bool)
+        new[1:] = (sync[1:] != sync[:-1]) | (tr[1:] != tr[:-1])
+        idx = np.nonzero(new)[0]
+        run_tr, run_sync, run_start = tr[idx], sync[idx], start[idx]
+        counts = np.diff(np.append(idx, len(ep)))
+        last = np.ones(len(idx), dtype=bool)
+        last[:-1] = run_tr[1:] != run_tr[:-1]
+        nxt = np.append(run_start[1:], t_end)
+        length = np.where(last, t_end - run_start, nxt - run_start)
+        for flag, name in ((True, "sync"), (False, "desync")):
+            sel = run_sync == flag
+            parts[name] = length[sel & ~last]
+            parts[f"{name}_n"] = counts[sel & ~last]
+            parts[f"c_{name}"] = length[sel & last]
+    arr = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+    return DwellTimes(sync_s=arr(parts["sync"]), desync_s=arr(parts["desync"]),
+                      sync_peaks=np.asarray(parts["sync_n"], dtype=np.int64),
+                      desync_peaks=np.asarray(parts["desync_n"], dtype=np.int64),
+                      censored_sync_s=arr(parts["c_sync"]), censored_desync_s=arr(parts["c_desync"]),
+                      n_sync_peaks=int(sync.sum()), n_desync_peaks=int((~sync).sum()),
+                      meta={"burn_in": burn_in, "t_end": t_end})
+
+
+METRICS = ("peak", "overlap", "phase")
+
+
+def sync_measure(result, metric: str, t_end: float, *, levels=None, overlap_reference=None,
+                 burn_in: float = 0.0, t0: float = 0.0):
+    """Per-trajectory values of ``metric`` for a :class:`SimulationResult`, and the cooling
+    episodes (used for the dwell times)."""
+    N = result.n_cases
+    n = result.n_trajectories
+    episodes = cooling_episodes(result.events, N, n_trajectories=n,
+                                init_valves=result.init_valves, t0=t0, init_P=result.init[:, N])
+    if metric == "peak":
+        values = peak_share(episodes, levels, n, burn_in, t_end)
+    elif metric == "overlap":
+        values = pair_open_share(result.events, N, t_end, burn_in=burn_in, t0=t0,
+                                 n_trajectories=n, init_valves=result.init_valves)
+        values = values / overlap_reference
+    elif metric == "phase":
+        values = phase_order(result.events, N, t_end, burn_in=burn_in, n_trajectories=n)
+    else:
+        raise InputError(f"metric: {metric!r} is unknown; allowed: one of {', '.join(METRICS)}")
+    return values, episodes

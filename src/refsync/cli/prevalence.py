@@ -1,0 +1,115 @@
+"""refsync prevalence: the share of synchronized pressure peaks f(eps) with its 95 % interval."""
+from pathlib import Path
+
+import click
+
+from .. import validation as v
+from ..analysis.prevalence import CI_METHODS, prevalence_curve, validate_epsilons
+from ..analysis.sync import METRICS
+from ..noise.thickening import CLOCKS, METHODS
+from ..results.io import check_overwrite
+from .common import echo_json, horizon, plant_options
+
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+@click.command("prevalence")
+@plant_options
+@click.option("--epsilon", default="0,0.01,0.05,0.1,0.2", show_default=True, metavar="E1,E2,..",
+              help="Increasing list of noise half-widths, degrees C, each in [0, half the band).")
+@click.option("--clock", default="distance", show_default=True, metavar="NAME",
+              help=f"What the hazard is integrated against: {', '.join(CLOCKS)}.")
+@click.option("--method", default="exact", show_default=True, metavar="NAME",
+              help=f"{', '.join(METHODS)} (sampled needs --dt).")
+@click.option("--dt", default=None, metavar="S", help="Sampling step of --method sampled, s.")
+@click.option("--n", "n", default="20", show_default=True, metavar="N",
+              help="Trajectories per eps.")
+@click.option("--t-end", default="2e5", show_default=True, metavar="S", help="Horizon, s.")
+@click.option("--burn-in", default="0", show_default=True, metavar="S",
+              help="Count only peaks (and time) in [S, t_end].")
+@click.option("--seed", default="1", show_default=True, metavar="INT",
+              help="Seed; the same streams at every eps (common random numbers).")
+@click.option("--init", default=None, metavar="T1,..,TN,P",
+              help="Initial state (degrees C, bar); default the synchronized orbit's cut-out "
+                   "state, (0, 0, 15.23) for the paper preset.")
+@click.option("--metric", default="peak", show_default=True, metavar="NAME",
+              help="peak: share of synchronized pressure peaks; overlap: time open together "
+                   "relative to the synchronized orbit; phase: Kuramoto order parameter.")
+@click.option("--ci", "ci_method", default="t", show_default=True, metavar="NAME",
+              help="Confidence interval across trajectories: t (Student-t) or bca (bootstrap).")
+@click.option("--threads", default=None, metavar="K", help="Kernel threads (default all cores).")
+@click.option("--plot", "plot_path", default=None, metavar="FILE.png",
+              help="Draw f against eps with its band (.png, .pdf or .svg).")
+@click.option("--overwrite", is_flag=True, help="Replace an existing --plot file.")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON list, one object per eps.")
+def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, metric, ci_method,
+            threads, plot_path, overwrite, as_json):
+    """Estimate the prevalence of synchronization f(eps): the share of cooling episodes whose
+    pressure peak is closer to the synchronized orbit's peak than to one case's, with a 95 %
+    confidence interval across trajectories."""
+    v.choice(clock, "--clock", CLOCKS)
+    v.choice(method, "--method", METHODS)
+    if dt is not None:
+        dt = v.in_range(dt, "--dt", 0.0, None, lo_open=True)
+    if method == "sampled" and dt is None:
+        v.fail("--dt", None, "a step > 0 s (required by --method sampled)", "missing")
+    v.choice(metric, "--metric", METRICS)
+    v.choice(ci_method, "--ci", CI_METHODS)
+    eps = validate_epsilons(epsilon, plant, "--epsilon")
+    n = v.as_int(n, "--n", 1, 10_000_000)
+    t_end = horizon(t_end)
+    burn_in = v.in_range(burn_in, "--burn-in", 0.0, t_end, hi_open=True)
+    seed = v.as_int(seed, "--seed", 0)
+    threads = None if threads is None else v.as_int(threads, "--threads", 1, 1024)
+    if plant.n_cases < 2:
+        v.fail("--cases", plant.n_cases, "at least 2 display cases", "too few")
+    if init is not None:
+        from ..simulation import validate_init
+        init = v.float_list(init, "--init", plant.n_cases + 1)
+        validate_init(plant, [init], source="--init")
+    if plot_path is not None:
+        plot_path = _check_plot_path(plot_path, overwrite)
+    results = prevalence_curve(plant, eps, clock=clock, n=n, t_end=t_end, seed=seed, init=init,
+                               burn_in=burn_in, metric=metric, threads=threads, method=method,
+                               dt=dt, ci_method=ci_method, source="--epsilon")
+    if plot_path is not None:
+        from ..plots.io import save_figure
+        from ..plots.prevalence import plot_prevalence
+        save_figure(plot_prevalence(results), plot_path)
+    if as_json:
+        echo_json([r.to_dict() for r in results])
+        return
+    _table(results, plot_path)
+
+
+def _check_plot_path(path, overwrite):
+    p = Path(path)
+    if p.suffix.lower() not in PLOT_SUFFIXES:
+        v.fail("--plot", path, "a file name ending in " + ", ".join(PLOT_SUFFIXES), "not a figure name")
+    if not p.parent.is_dir():
+        v.fail("--plot", path, "a file in an existing folder", "in a missing folder")
+    check_overwrite(p, overwrite, "--plot")
+    return p
+
+
+def _table(results, plot_path):
+    r0 = results[0]
+    lv = r0.levels
+    click.echo(f"refsync prevalence: {r0.preset}, clock {r0.clock}, metric {r0.metric}, "
+               f"n = {r0.n}, window [{r0.burn_in:g}, {r0.t_end:g}] s, seed {r0.seed}")
+    click.echo(f"  peak levels: sync {lv['sync']:.4f} bar, single {lv['single']:.4f} bar "
+               f"(threshold {lv['threshold']:.4f} bar)")
+    click.echo(f"  {'eps':>8} {'f':>7} {'95% CI':>17} {'peaks':>7} {'sync dwell':>11} "
+               f"{'desync dwell':>13}")
+    for r in results:
+        eps = r.epsilon if isinstance(r.epsilon, float) else max(r.epsilon)
+        ci = f"[{r.ci_low:.3f}, {r.ci_high:.3f}]"
+        click.echo(f"  {eps:>8.4g} {r.f:>7.3f} {ci:>17} {r.n_peaks:>7d} "
+                   f"{_s(r.dwell['sync_mean_s']):>11} {_s(r.dwell['desync_mean_s']):>13}")
+    click.echo("  (dwell: mean length of complete runs of synchronized / desynchronized peaks)")
+    if plot_path is not None:
+        click.echo(f"  wrote {plot_path}")
+
+
+def _s(x):
+    return "-" if x != x else f"{x:.0f} s"
