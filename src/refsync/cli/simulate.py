@@ -42,14 +42,15 @@ def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, out,
         init = [plant.cases[i].T_l for i in range(N)] + [plant.beta / plant.alpha]
     else:
         init = v.float_list(init, "--init", N + 1)
+    from ..simulation import validate_init
+    validate_init(plant, [init], valves, source="--init")
+    # Every input is checked before the output folder is created.
     out = ensure_dir(out)
     events_path = Path(out) / "events.parquet"
     samples_path = Path(out) / "samples.nc"
     check_overwrite(events_path, overwrite)
     if sample_dt is not None:
         check_overwrite(samples_path, overwrite)
-    from ..simulation import validate_init
-    validate_init(plant, [init], valves, source="--init")
     result = simulate(plant, t_end, [init], valves=valves, noise=noise, n=n, seed=seed,
                       threads=threads, sample_dt=sample_dt, progress=progress_wanted())
     result.to_parquet(events_path)
