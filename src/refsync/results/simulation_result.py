@@ -1,0 +1,95 @@
+"""The result of a simulation: switching events, optional samples, final states, provenance."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .io import atomic_path
+
+
+@dataclass
+class SimulationResult:
+    """Events and samples of an ensemble of trajectories.
+
+    Attributes
+    ----------
+    events : DataFrame, one row per switching: ``trajectory`` (0-based run index), ``t`` (s),
+        ``j`` (jump count after the switching), ``case`` (1-based), ``valve`` (the case's new
+        delta), ``T_1`` ... ``T_N`` (degrees C) and ``P`` (bar) at the switching.
+    samples : xarray Dataset with ``T`` (trajectory, time, case), ``P`` (trajectory, time) and
+        ``valve`` (trajectory, time, case) on the grid t0 + k sample_dt, or None.
+    init : initial states, shape (n, N + 1): T_1 ... T_N, P; ``init_valves`` shape (n, N).
+    final : final states, shape (n, N + 1); ``final_valves`` shape (n, N).
+    provenance : preset, parameters, noise, seed, horizon, package version.
+    kernel_seconds : wall time spent in the compiled kernel (compile excluded).
+    """
+
+    events: pd.DataFrame
+    samples: object
+    init: np.ndarray
+    init_valves: np.ndarray
+    final: np.ndarray
+    final_valves: np.ndarray
+    n_jumps: np.ndarray
+    provenance: dict = field(default_factory=dict)
+    kernel_seconds: float = 0.0
+
+    @property
+    def n_trajectories(self) -> int:
+        return self.init.shape[0]
+
+    @property
+    def n_cases(self) -> int:
+        return self.init.shape[1] - 1
+
+    @property
+    def n_events(self) -> int:
+        return int(self.n_jumps.sum())
+
+    def trajectory_events(self, r: int) -> pd.DataFrame:
+        return self.events[self.events["trajectory"] == r]
+
+    def to_parquet(self, path) -> Path:
+        """Write the events with the provenance in the file's key-value metadata (atomically)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        table = pa.Table.from_pandas(self.events, preserve_index=False)
+        meta = dict(table.schema.metadata or {})
+        meta[b"refsync"] = json.dumps(self.provenance, default=float).encode()
+        table = table.replace_schema_metadata(meta)
+        path = Path(path)
+        with atomic_path(path) as tmp:
+            pq.write_table(table, tmp)
+        return path
+
+    def samples_to_netcdf(self, path) -> Path:
+        if self.samples is None:
+            raise ValueError("no samples were recorded (pass sample_dt)")
+        path = Path(path)
+        with atomic_path(path) as tmp:
+            self.samples.to_netcdf(tmp, engine="netcdf4")
+        return path
+
+    def summary(self) -> str:
+        p = self.provenance
+        lines = [f"refsync simulate: {p.get('preset')} (N={self.n_cases}), "
+                 f"{self.n_trajectories} trajectories on [{p.get('t0', 0):g}, {p.get('t_end'):g}] s, "
+                 f"eps={p.get('epsilon')}, clock={p.get('clock')}, method={p.get('method')}, "
+                 f"seed={p.get('seed')}",
+                 f"  {self.n_events} switchings ({self.n_events / max(self.n_trajectories, 1):.1f} "
+                 f"per trajectory), kernel {self.kernel_seconds:.3f} s"]
+        if len(self.events):
+            ev = self.events
+            opens = ev[ev["valve"] == 1]
+            lines.append(f"  valve openings: {len(opens)}, closings: {len(ev) - len(opens)}; "
+                         f"P at switchings in [{ev['P'].min():.3f}, {ev['P'].max():.3f}] bar"
+                         if "P" in ev else "")
+        fin = self.final[0]
+        lines.append("  final state of trajectory 0: " +
+                     ", ".join(f"T_{i + 1}={x:.4f}" for i, x in enumerate(fin[:-1])) +
+                     f", P={fin[-1]:.4f}")
+        return "\n".join(x for x in lines if x)
