@@ -14,6 +14,10 @@ from .errors import InputError
 
 
 def fail(source: str, value, allowed: str, problem: str = "not allowed") -> None:
+    if value is None:
+        raise InputError(f"{source}: missing; allowed: {allowed}")
+    if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:
+        value = value.item()  # numpy scalars print as plain numbers
     raise InputError(f"{source}: {value!r} is {problem}; allowed: {allowed}")
 
 

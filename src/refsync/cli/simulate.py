@@ -43,7 +43,7 @@ def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, out,
     else:
         init = v.float_list(init, "--init", N + 1)
     from ..simulation import validate_init
-    validate_init(plant, [init], valves, source="--init")
+    validate_init(plant, [init], valves, source="--init", valves_source="--valves")
     # Every input is checked before the output folder is created.
     out = ensure_dir(out)
     events_path = Path(out) / "events.parquet"

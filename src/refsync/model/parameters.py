@@ -45,18 +45,18 @@ class CaseParameters:
     def validated(self, source: str = "case", p_max: float | None = None) -> "CaseParameters":
         """Check the case; ``p_max`` (bar) is the largest pressure the plant can reach."""
         for f in ("a", "b", "c", "d", "e", "T_l", "T_u", "m"):
-            v.as_float(getattr(self, f), f"{source}.{f}")
-        v.in_range(self.a, f"{source}.a", 0.0, None, lo_open=True)
+            v.as_float(getattr(self, f), f"{source} {f}")
+        v.in_range(self.a, f"{source} a", 0.0, None, lo_open=True)
         if not self.a + self.c > 0:
-            v.fail(f"{source}.c", self.c, f"c > -a = {-self.a:g} (the open case's temperature "
+            v.fail(f"{source} c", self.c, f"c > -a = {-self.a:g} (the open case's temperature "
                    "must relax, k = a + c > 0)", "too small")
-        v.in_range(self.m, f"{source}.m", 0.0, None)
+        v.in_range(self.m, f"{source} m", 0.0, None)
         if not self.T_l < self.T_u:
-            v.fail(f"{source}.T_l", self.T_l, f"T_l < T_u = {self.T_u:g} (a band of positive width)",
+            v.fail(f"{source} T_l", self.T_l, f"T_l < T_u = {self.T_u:g} (a band of positive width)",
                    "not below T_u")
         if not self.b / self.a > self.T_u:
             # The closed-valve equilibrium b/a must lie above T_u or the valve never opens.
-            v.fail(f"{source}.b", self.b,
+            v.fail(f"{source} b", self.b,
                    f"b > a*T_u = {self.a * self.T_u:g}, so that a closed case warms past T_u",
                    "too small")
         # The open valve must cool the case at its cut-in temperature for every reachable
@@ -64,7 +64,7 @@ class CaseParameters:
         worst_p = 0.0 if self.d <= 0 else (p_max if p_max is not None else 0.0)
         rate = -(self.a + self.c) * self.T_u + self.d * worst_p + self.b + self.e
         if not rate < 0:
-            v.fail(f"{source}.e", self.e, f"e < {(self.a + self.c) * self.T_u - self.d * worst_p - self.b:g}"
+            v.fail(f"{source} e", self.e, f"e < {(self.a + self.c) * self.T_u - self.d * worst_p - self.b:g}"
                    " so that the open valve cools the case at T_u", "too large")
         return self
 
@@ -96,12 +96,12 @@ class Plant:
 
     def validated(self, source: str = "plant") -> "Plant":
         if self.n_cases < 1:
-            v.fail(f"{source}.cases", self.n_cases, "at least one display case", "too few")
-        v.in_range(self.alpha, f"{source}.alpha", 0.0, None, lo_open=True)
-        v.in_range(self.beta, f"{source}.beta", 0.0, None)
+            v.fail(f"{source} cases", self.n_cases, "at least one display case", "too few")
+        v.in_range(self.alpha, f"{source} alpha", 0.0, None, lo_open=True)
+        v.in_range(self.beta, f"{source} beta", 0.0, None)
         p_max = (self.beta + sum(c.m for c in self.cases)) / self.alpha
         for i, c in enumerate(self.cases, start=1):
-            c.validated(f"{source}.case {i}", p_max)
+            c.validated(f"{source}, case {i}", p_max)
         return self
 
     def with_cases(self, n: int) -> "Plant":
