@@ -23,16 +23,18 @@ SAMPLES_PER_CALL = 65536     # sample buffer per trajectory and kernel call
 
 
 def set_threads(threads: int | None, source: str = "argument threads") -> int:
-    """Set the number of kernel threads (default: all cores). Returns the number used."""
+    """Set the number of kernel threads; None keeps the current setting (all cores unless set
+    before). Returns the number in use."""
     import numba
     if threads is None:
-        threads = numba.config.NUMBA_NUM_THREADS
+        return numba.get_num_threads()
     threads = v.as_int(threads, source, 1, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     return threads
 
 
-def validate_init(plant: Plant, init, valves=None, eps=None, source: str = "argument init"):
+def validate_init(plant: Plant, init, valves=None, eps=None, source: str = "argument init",
+                  valves_source: str = "argument valves"):
     """Initial states as arrays (n_or_1, N + 1) and valves (n_or_1, N), checked against the bands."""
     N = plant.n_cases
     if isinstance(init, str):
@@ -47,10 +49,10 @@ def validate_init(plant: Plant, init, valves=None, eps=None, source: str = "argu
     if valves is None:
         d = np.zeros((x.shape[0], N), dtype=np.int8)
     else:
-        vs = v.float_list(valves, "valves", N) if isinstance(valves, str) else np.ravel(valves)
+        vs = v.float_list(valves, valves_source, N) if isinstance(valves, str) else np.ravel(valves)
         d = np.atleast_2d(np.asarray(vs, dtype=float))
         if d.shape[-1] != N or not np.isin(d, (0, 1)).all():
-            v.fail("valves", valves, f"{N} values, each 0 or 1", "malformed")
+            v.fail(valves_source, valves, f"{N} values, each 0 or 1", "malformed")
         d = np.broadcast_to(d, (x.shape[0], N)).astype(np.int8)
     eps = np.zeros(N) if eps is None else eps
     for row in x:
