@@ -13,6 +13,7 @@ from . import __version__
 from . import validation as v
 from .errors import SimulationError, ZenoError
 from .kernels import ensemble as K
+from .kernels import queue as Q
 from .kernels.rng import seed_states
 from .model.parameters import Plant
 from .noise.thickening import CLOCK_CODE, METHOD_CODE, NoiseSpec
@@ -20,6 +21,31 @@ from .results.simulation_result import SimulationResult
 
 EVENTS_PER_CALL = 8192       # event buffer per trajectory and kernel call
 SAMPLES_PER_CALL = 65536     # sample buffer per trajectory and kernel call
+
+# --- kernel dispatch (docs/performance.md) -------------------------------------------------
+# "auto": the event-queue kernel (kernels/queue.py, cost per event independent of N) for the
+# exact method with the distance clock, and for the exact method without noise (eps = 0 for
+# every case: the clock does not matter, and every clock then gives bit-identical events);
+# the dense kernel (kernels/ensemble.py) otherwise. "dense" forces the dense kernel (tests
+# compare the two).
+KERNEL = "auto"
+
+
+LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its counters
+
+
+def _use_queue_kernel(method: int, clock: int, eps) -> bool:
+    if KERNEL == "dense":
+        return False
+    return method == K.METHOD_EXACT and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0))
+
+
+def _record_kernel_stats(use_queue: bool, qstats) -> None:
+    LAST_KERNEL_STATS.clear()
+    LAST_KERNEL_STATS["kernel"] = "queue" if use_queue else "dense"
+    if use_queue:
+        LAST_KERNEL_STATS.update({k: int(v_) for k, v_ in zip(Q.QSTATS, qstats.sum(axis=0))})
+# --- end of kernel dispatch ----------------------------------------------------------------
 
 
 def set_threads(threads: int | None, source: str = "argument threads") -> int:
@@ -127,8 +153,13 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     method = METHOD_CODE[noise.method]
     dt = float(noise.dt or 0.0)
     K.init_levels(method, clock, eps, lev, aux, rng)
+    use_queue = _use_queue_kernel(method, clock, eps)
+    if use_queue:
+        k_group, k_values = Q.k_groups(arr["k"])
+    qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
 
-    ev_cap = EVENTS_PER_CALL if record_events else 0
+    # At least N + 1 slots, so that a simultaneous switching of every case fits in one call.
+    ev_cap = max(EVENTS_PER_CALL, N + 1) if record_events else 0
     nx = N + 1 if record_states else 0
     ev_t = np.zeros((n, ev_cap))
     ev_j = np.zeros((n, ev_cap), dtype=np.int64)
@@ -159,11 +190,19 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         t_stop = t_end if c == n_chunks else t0 + (t_end - t0) * c / n_chunks
         while True:
             started = time.perf_counter()
-            K.run_ensemble(t_stop, t_end, t0, method, dt, arr["a"], arr["b"], arr["k"], arr["g"],
-                           arr["f"], arr["m"], arr["T_l"], arr["T_u"], eps, plant.alpha,
-                           plant.beta, clock, t, j, T, P, valve, lev, lam, aux, rng, ksample,
-                           status, record_events, record_states, ev_t, ev_j, ev_case, ev_valve,
-                           ev_x, ev_count, sdt, sm_x, sm_v, sm_count)
+            if use_queue:
+                Q.run_ensemble_queue(t_stop, t_end, t0, arr["a"], arr["b"], arr["k"], arr["g"],
+                                     arr["f"], arr["m"], arr["T_l"], arr["T_u"], eps, plant.alpha,
+                                     plant.beta, k_group, k_values, t, j, T, P, valve, lev, rng,
+                                     ksample, status, record_events, record_states, ev_t, ev_j,
+                                     ev_case, ev_valve, ev_x, ev_count, sdt, sm_x, sm_v, sm_count,
+                                     qstats)
+            else:
+                K.run_ensemble(t_stop, t_end, t0, method, dt, arr["a"], arr["b"], arr["k"],
+                               arr["g"], arr["f"], arr["m"], arr["T_l"], arr["T_u"], eps,
+                               plant.alpha, plant.beta, clock, t, j, T, P, valve, lev, lam, aux,
+                               rng, ksample, status, record_events, record_states, ev_t, ev_j,
+                               ev_case, ev_valve, ev_x, ev_count, sdt, sm_x, sm_v, sm_count)
             kernel_seconds += time.perf_counter() - started
             if record_events and ev_count.any():
                 rows = np.nonzero(ev_count)[0]
@@ -194,6 +233,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         bar.close()
     if not (t >= t_end).all():
         raise SimulationError("the kernel stopped before t_end; this is a bug")
+    _record_kernel_stats(use_queue, qstats)
 
     events = _events_frame(chunks, N, record_states)
     samples = None

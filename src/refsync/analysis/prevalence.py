@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..results.io import json_ready
 from .. import validation as v
 from ..model.parameters import Plant
 from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
@@ -113,21 +114,9 @@ class PrevalenceResult:
         }
         if per_trajectory:
             d["per_trajectory"] = [float(x) for x in self.per_trajectory]
-        return _json_ready(d)
+        return json_ready(d)
 
 
-def _json_ready(o):
-    if isinstance(o, dict):
-        return {k: _json_ready(x) for k, x in o.items()}
-    if isinstance(o, (list, tuple, np.ndarray)):
-        return [_json_ready(x) for x in o]
-    if isinstance(o, (bool, np.bool_)):
-        return bool(o)
-    if isinstance(o, (int, np.integer)):
-        return int(o)
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    return o
 
 
 def confidence_interval(values, method: str = "t", confidence: float = 0.95,

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..results.io import json_ready
 from .. import __version__
 from .. import validation as v
 
@@ -289,7 +290,7 @@ class Reproduction:
 
     def summary(self) -> dict:
         """JSON-ready numbers of the run (written as summary.json)."""
-        return _json_ready({
+        return json_ready({
             "config": self.config.to_dict(),
             "orbit": self.orbit.to_dict(),
             "levels": self.levels.to_dict(),
@@ -333,18 +334,6 @@ def _dwell_text(dw: dict) -> str:
             f"{s(dw.get('desync_mean_s'))}")
 
 
-def _json_ready(o):
-    if isinstance(o, dict):
-        return {str(k): _json_ready(x) for k, x in o.items()}
-    if isinstance(o, (list, tuple, np.ndarray)):
-        return [_json_ready(x) for x in o]
-    if isinstance(o, (bool, np.bool_)):
-        return bool(o)
-    if isinstance(o, (int, np.integer)):
-        return int(o)
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    return o
 
 
 def _pressure_trace(run, r: int):

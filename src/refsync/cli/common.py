@@ -90,19 +90,8 @@ def horizon(value, source="--t-end", lo=0.0) -> float:
 
 def echo_json(obj) -> None:
     """Print strict JSON (NaN and infinities become null)."""
-    click.echo(json.dumps(_finite(obj), indent=2, default=_default, allow_nan=False))
-
-
-def _finite(o):
-    if isinstance(o, dict):
-        return {k: _finite(x) for k, x in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(x) for x in o]
-    if isinstance(o, (float, np.floating)) and not np.isfinite(o):
-        return None
-    if isinstance(o, np.ndarray):
-        return _finite(o.tolist())
-    return o
+    from ..results.io import json_ready
+    click.echo(json.dumps(json_ready(obj), indent=2, default=_default, allow_nan=False))
 
 
 def _default(o):

@@ -21,6 +21,11 @@ Per-trajectory state (row r of each array)::
 Simultaneous switchings: cases whose switching times agree to ``TIE_RTOL`` (relative, and
 at least ``TIE_ATOL`` seconds) switch at the same instant, one jump each, in increasing case
 order, so j grows by one per switching and no event is lost or duplicated.
+
+This dense kernel recomputes every case's next crossing at every event (cost O(N) per event).
+For the exact method with the distance clock, and without noise, :func:`refsync.simulate`
+runs the event-queue kernel of :mod:`refsync.kernels.queue` instead, which follows the same
+rules and gives the same events at a cost per event independent of N (docs/performance.md).
 """
 import math
 
@@ -29,7 +34,7 @@ from numba import njit, prange
 
 from .flows import cross, open_critical, pressure, rate, temp
 from .quadrature import WG, WGK, XGK
-from .rng import exponential
+from .rng import exponential, uniform01
 
 INF = math.inf
 CLOCK_DISTANCE, CLOCK_ARCLENGTH, CLOCK_TIME = 0, 1, 2
@@ -42,11 +47,16 @@ MAX_ZERO_STEPS_PER_CASE = 4
 
 @njit(cache=True)
 def _new_level(clock, method, eps, rng):
-    """Draw the noise of a newly active facet: U for the exact distance clock, else E."""
-    E = exponential(rng)
+    """Draw the noise of a newly active facet: U for the exact distance clock, else E.
+
+    One draw from the stream either way. For the distance clock the switching offset solves
+    int_{-eps}^U h = E, i.e. U = eps - 2 eps exp(-E) with E = -log1p(-V), V uniform on
+    [0, 1); since exp(-E) = 1 - V this is U = eps (2 V - 1), computed directly from the same
+    V (equal to the exponential form up to rounding, and two transcendental calls cheaper).
+    """
     if clock == CLOCK_DISTANCE and method == METHOD_EXACT:
-        return eps - 2.0 * eps * math.exp(-E)
-    return E
+        return eps * (2.0 * uniform01(rng) - 1.0)
+    return exponential(rng)
 
 
 @njit(cache=True)
@@ -358,9 +368,15 @@ def run_one_sampled(r, t_stop, t_end, t0, dt, a, b, k, g, f, m, Tl, Tu, eps, alp
             status[r] = BUFFER_FULL
             return
         t_now = t[r]
-        # Steps lie on the grid t0 + n dt so that chunked runs match unchunked ones.
-        n_next = math.floor((t_now - t0) / dt + 1e-9) + 1
+        # Steps lie on the grid t0 + n dt so that chunked runs match unchunked ones. A t_now on
+        # the grid is t0 + n dt rounded, off by up to ulp(t) / 2, which is more than 1e-9 dt
+        # far from t0 (1e-10 s at 1e6 s): snap within that too, and never step by 0.
+        snap = max(1e-9, 8e-16 * (abs(t_now) + abs(t0)) / dt)
+        n_next = math.floor((t_now - t0) / dt + snap) + 1
         t_next = t0 + n_next * dt
+        if not t_next > t_now:
+            n_next += 1
+            t_next = t0 + n_next * dt
         step = min(t_next, t_stop) - t_now
         Pinf = (beta + msum) / alpha
         dP = P[r] - Pinf

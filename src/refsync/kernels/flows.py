@@ -7,13 +7,18 @@ temperature obeys a scalar linear ODE driven by P:
 * closed valve: ``T(s) = T0 exp(-a s) + b phi(a, s)``
 * open valve:   ``T(s) = T0 exp(-k s) + (g Pinf + f) phi(k, s) + g dP psi(k, alpha, s)``
 
-with ``phi(r, s) = (1 - exp(-r s)) / r`` and ``psi(k, alpha, s) = int_0^s exp(-k (s - r) - alpha r) dr``,
-both written so that they neither overflow nor lose digits as r -> 0 or k -> alpha.
+with ``phi(r, s) = (1 - exp(-r s)) / r`` and
+``psi(k, alpha, s) = int_0^s exp(-k (s - r) - alpha r) dr``, both written so that they
+neither overflow nor lose digits as r -> 0 or k -> alpha.
 
 The open-valve temperature has at most one critical point (its derivative is
 ``exp(-k s) (T'(0) - g alpha dP phi(alpha - k, s))`` and phi is monotone), so it crosses a level
-at most twice; crossings are bracketed on the monotone pieces and refined by safeguarded
-Newton steps to full double precision.
+at most twice. Its first crossing (:func:`open_cross`) is bracketed by the crossings of the two
+flows with the pressure frozen at P(0) and at Pinf (closed form, :func:`frozen_cross`; P moves
+monotonically between them, so by comparison T lies between those flows) and refined by
+safeguarded Halley steps to full double precision; where the slower frozen flow never gets
+there, the general search (:func:`_open_cross_search`: monotone pieces, doubling steps,
+Newton) decides.
 """
 import math
 
@@ -133,10 +138,167 @@ def _refine(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi):
 
 
 @njit(cache=True)
+def open_state(T0, k, g, f, Pinf, dP, alpha, s):
+    """(T(s), P(s)) of the open-valve flow with two transcendental calls.
+
+    The same closed form as :func:`temp_open` and :func:`pressure` (to rounding), for the inner
+    loops of the root finders: with E_k = expm1(-k s) and E_a = expm1(-alpha s) (independent,
+    so they overlap in the CPU), phi(k, s) = -E_k / k and, where alpha and k are well apart
+    (|alpha - k| >= max(alpha, |k|) / 2, as in every preset), psi = (E_k - E_a) / (alpha - k)
+    to within four ulps; elsewhere psi as in :func:`psi`.
+    """
+    x = k * s
+    if abs(x) < 1e-9:
+        em1 = -x * (1.0 - 0.5 * x)
+        phik = s * (1.0 - 0.5 * x)
+    else:
+        em1 = math.expm1(-x)
+        phik = -em1 / k
+    ea = math.expm1(-alpha * s)
+    r = alpha - k
+    if abs(r) >= 0.5 * max(alpha, abs(k)):
+        ps = (em1 - ea) / r
+    else:
+        e1 = 1.0 + em1
+        e2 = 1.0 + ea
+        y = r * s
+        if y >= 0.7:
+            ps = (e1 - e2) / r
+        elif y <= -0.7:
+            ps = (e2 - e1) / (-r)
+        elif y >= 0.0:
+            ps = e1 * phi(r, s)
+        else:
+            ps = e2 * phi(-r, s)
+    T = T0 * (1.0 + em1) + (g * Pinf + f) * phik + g * dP * ps
+    return T, Pinf + dP * (1.0 + ea)
+
+
+@njit(cache=True)
+def frozen_cross(T0, k, forcing, L, direction):
+    """First s >= 0 with direction*(T(s) - L) >= 0 for dT/ds = -k T + forcing (constant
+    forcing, degrees C / s); inf if never. ``T(s) = T0 + (forcing - k T0) phi(k, s)``."""
+    gap = L - T0
+    if not direction * gap > 0.0:
+        return 0.0
+    c = forcing - k * T0
+    if not direction * c > 0.0:
+        return INF
+    y = gap / c  # phi(k, s) must reach y > 0; phi increases to 1/k (k > 0) or without bound
+    ky = k * y
+    if ky >= 1.0:
+        return INF
+    if ky == 0.0:
+        return y
+    return -math.log1p(-ky) / k
+
+
+@njit(cache=True)
 def open_cross(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
     """First s >= s_lo with direction*(T(s) - L) >= 0 for the open-valve flow; inf if never.
 
     direction = -1 asks for T <= L (cooling to a level), +1 for T >= L.
+
+    In a mode the pressure moves monotonically from P(s_lo) to Pinf, so by comparison the
+    temperature lies between the two flows with the pressure frozen at either end. Their
+    crossing times (closed form) bracket the first crossing, and on that bracket the crossing
+    is unique (T has at most one critical point). Safeguarded Halley iteration from the
+    crossing of the flow's slow exponential part (the pressure transient dropped) converges
+    in two or three evaluations. Where the slow frozen flow never crosses, the general
+    search decides.
+    """
+    if s_lo > 0.0:
+        Ts, Ps = open_state(T0, k, g, f, Pinf, dP, alpha, s_lo)
+        s = open_cross_guess(Ts, k, g, f, Pinf, Ps - Pinf, alpha, L, direction, -1.0)
+        if s == -1.0:
+            return _open_cross_search(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo)
+        return s_lo + s
+    s = open_cross_guess(T0, k, g, f, Pinf, dP, alpha, L, direction, -1.0)
+    if s == -1.0:
+        return _open_cross_search(T0, k, g, f, Pinf, dP, alpha, L, direction, 0.0)
+    return s
+
+
+@njit(cache=True)
+def open_cross_guess(Ts, k, g, f, Pinf, dP_lo, alpha, L, direction, guess):
+    """:func:`open_cross` from s = 0, started from ``guess`` (s) where it lies inside the
+    frozen-pressure bracket (for instance the crossing found in the previous mode); returns
+    -1 where the bracket is not finite, for the general search to decide."""
+    if direction * (Ts - L) >= 0.0:
+        return 0.0
+    P0 = Pinf + dP_lo
+    if direction * g * P0 >= direction * g * Pinf:
+        s_fast = frozen_cross(Ts, k, g * P0 + f, L, direction)
+        s_slow = frozen_cross(Ts, k, g * Pinf + f, L, direction)
+    else:
+        s_fast = frozen_cross(Ts, k, g * Pinf + f, L, direction)
+        s_slow = frozen_cross(Ts, k, g * P0 + f, L, direction)
+    if s_fast == INF:
+        return INF  # even the fastest frozen flow never gets there
+    if s_slow == INF:
+        return -1.0
+    return _newton_bracketed(Ts, k, g, f, Pinf, dP_lo, alpha, L, direction, s_fast, s_slow,
+                             guess)
+
+
+@njit(cache=True)
+def _newton_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess):
+    """The root of D(s) = direction*(T(s) - L) on [lo, hi], where D < 0 before the root and
+    D >= 0 after.
+
+    Safeguarded Halley iteration (bisection when a step leaves the bracket); the derivatives
+    come cheaply from the ODE: T1 = -k T + g P + f, P1 = -alpha (P - Pinf), T2 = -k T1 + g P1,
+    T3 = -k T2 - alpha g P1. It stops when the predicted error of the new iterate,
+    |T2^2 / (4 T1^2) - T3 / (6 T1)| |step|^3, is below 1e-16 (1 + s).
+    """
+    if not hi > lo:
+        return hi
+    x = guess
+    if not (lo < x < hi) and k > 0.0 and k != alpha:
+        # T(s) = Tinf + A exp(-k s) + B exp(-alpha s): the crossing with B exp(-alpha s) dropped.
+        Tinf = (g * Pinf + f) / k
+        A = T0 - Tinf - g * dP / (k - alpha)
+        q = A / (L - Tinf)
+        if q > 1.0:
+            x = math.log(q) / k
+    if not (lo < x < hi):
+        x = 0.5 * (lo + hi)
+    for _ in range(100):
+        T, P = open_state(T0, k, g, f, Pinf, dP, alpha, x)
+        D = direction * (T - L)
+        if D < 0.0:
+            lo = x
+        elif D > 0.0:
+            hi = x
+        else:
+            return x
+        if hi - lo <= 4e-16 * hi:
+            return hi
+        T1 = -k * T + g * P + f
+        D1 = direction * T1
+        xn = 0.5 * (lo + hi)
+        if D1 > 0.0:
+            P1 = -alpha * (P - Pinf)
+            T2 = -k * T1 + g * P1
+            T3 = -k * T2 - alpha * g * P1
+            nr = D / D1
+            den = 1.0 - 0.5 * nr * direction * T2 / D1
+            step = nr / den if den > 0.5 else nr
+            a_step = abs(step)
+            C = abs(0.25 * (T2 / T1) ** 2 - T3 / (6.0 * T1))
+            if a_step <= 1e-3 * (1.0 + x) and C * a_step ** 3 <= 1e-16 * (1.0 + x):
+                return min(max(x - step, lo), hi)
+            if lo < x - step < hi:
+                xn = x - step
+        x = xn
+    return hi
+
+
+@njit(cache=True)
+def _open_cross_search(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
+    """The general search of :func:`open_cross`: bracket by doubling steps, then refine.
+
+    Used where the frozen-pressure bounds give no finite bracket (see :func:`open_cross`).
     """
     D_lo = direction * (temp_open(T0, k, g, f, Pinf, dP, alpha, s_lo) - L)
     if D_lo >= 0.0:
@@ -148,10 +310,20 @@ def open_cross(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
         if Ds >= 0.0:
             return _refine(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo, s_star)
         start = s_star
-    # Monotone on [start, inf): a crossing exists iff the limit lies strictly past the level.
-    T_inf = (g * Pinf + f) / k
-    if not direction * (T_inf - L) > 0.0:
-        return INF
+    # Monotone on [start, inf). For k > 0 T tends to (g Pinf + f) / k: a crossing exists iff
+    # that limit lies strictly past the level. For k <= 0 T grows without bound (linearly or
+    # exponentially) in the direction of its slope on this piece: a crossing exists iff that
+    # slope points at the level.
+    if k > 0.0:
+        T_inf = (g * Pinf + f) / k
+        if not direction * (T_inf - L) > 0.0:
+            return INF
+    else:
+        s_probe = start + 1.0 / alpha
+        T_probe = temp_open(T0, k, g, f, Pinf, dP, alpha, s_probe)
+        slope = -k * T_probe + g * pressure(Pinf, dP, alpha, s_probe) + f
+        if not direction * slope > 0.0:
+            return INF
     step = max(1.0 / k, 1.0 / alpha) * 1e-3
     lo = start
     hi = start + step

@@ -83,9 +83,10 @@ class NoiseSpec:
         if eps.size != plant.n_cases:
             v.fail(source, self.epsilon, f"one value or {plant.n_cases} values (one per case)",
                    f"of length {eps.size}")
+        uniform = bool(np.all(eps == eps[0]))
         for i, (e, c) in enumerate(zip(eps, plant.cases)):
             half = 0.5 * (c.T_u - c.T_l)
-            src = source if eps.size == 1 or len(set(eps)) == 1 else f"{source} (case {i + 1})"
+            src = source if uniform else f"{source} (case {i + 1})"
             v.in_range(e, src, 0.0, half, hi_open=True)
             if c.T_u + e >= c.b / c.a:
                 v.fail(src, float(e), f"eps < b/a - T_u = {c.b / c.a - c.T_u:g} (the closed "

@@ -51,6 +51,25 @@ def atomic_path(path):
         raise
 
 
+def json_ready(o):
+    """``o`` with numpy scalars and arrays as plain Python values and NaN / infinities as None,
+    so that it serialises as strict JSON."""
+    import math
+
+    import numpy as np
+    if isinstance(o, dict):
+        return {str(k): json_ready(x) for k, x in o.items()}
+    if isinstance(o, (list, tuple, np.ndarray)):
+        return [json_ready(x) for x in o]
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (int, np.integer)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    return o
+
+
 def write_json_atomic(path, obj) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(obj, indent=2, default=_json_default) + "\n")

@@ -1,0 +1,122 @@
+"""Throughput of the ensemble kernel: the ``refsync bench`` figures for each clock, eps = 0 and
+0.1, on 1 and 2 threads, and the paper's Fig. 4 workload.
+
+Each row is one ``refsync.benchmarking.run_bench`` call, the code behind ``refsync bench``
+(``refsync bench --preset paper --epsilon EPS --clock CLOCK --n 100 --t-end 1e6 --threads K
+--json`` prints the same numbers): one short run to compile (``compile_seconds``), then the
+timed run; ``seconds`` is the kernel's wall time only, the fastest of ``--repeat`` runs.
+Rates, not pass/fail.
+
+    python benchmarks/bench_kernel.py                 # the full table (about a minute)
+    python benchmarks/bench_kernel.py --quick         # t_end = 1e5 s, for development
+    python benchmarks/bench_kernel.py --json out.json # also write the rows as JSON
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+
+import numba
+
+import refsync
+from refsync.benchmarking import run_bench
+from refsync.noise.thickening import NoiseSpec
+
+CLOCKS = ("distance", "arclength", "time")
+# Trajectories per run: 100 (the refsync bench default), fewer for the clocks whose hazard is
+# integrated by adaptive quadrature (tens of microseconds per event) so that each run stays
+# at a few seconds.
+N_TRAJ = {("distance", 0.0): 100, ("arclength", 0.0): 100, ("time", 0.0): 100,
+          ("distance", 0.1): 100, ("arclength", 0.1): 4, ("time", 0.1): 10}
+
+
+def best_of(repeat, *args, **kwargs) -> dict:
+    """The fastest of ``repeat`` run_bench calls (the machine is shared: the minimum is the
+    least disturbed run); compile_seconds is the first call's."""
+    best = None
+    for i in range(repeat):
+        r = run_bench(*args, **kwargs)
+        if best is None:
+            compile_seconds = r["compile_seconds"]
+        if best is None or r["seconds"] < best["seconds"]:
+            best = r
+    best["compile_seconds"] = compile_seconds
+    best["repeat"] = repeat
+    return best
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
+    except (OSError, StopIteration):
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"{cpu}, {os.cpu_count()} cores, numba {numba.__version__}, "
+            f"load average {load:.2f} at start")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="t_end = 1e5 s instead of 1e6 s")
+    ap.add_argument("--threads", default="1,2", help="comma-separated thread counts")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="timed runs per row (the fastest is kept)")
+    ap.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    args = ap.parse_args(argv)
+    t_end = 1e5 if args.quick else 1e6
+    threads = [int(x) for x in args.threads.split(",") if int(x) <= numba.config.NUMBA_NUM_THREADS]
+    plant = refsync.preset("paper")
+    print(f"# refsync {refsync.__version__}; {machine()}")
+    print(f"# paper preset, N = 2, n trajectories over [0, {t_end:g}] s, "
+          "start: temperatures spread over the band (1.25, 3.75 degC), P = beta/alpha; events "
+          "counted (not recorded)")
+    rows = []
+    head = (f"{'clock':10s} {'eps':>4s} {'n':>4s} {'thr':>3s} {'kernel':>6s} {'events':>9s} "
+            f"{'seconds':>8s} "
+            f"{'events/s':>10s} {'ns/event':>8s} {'compile s':>9s} {'x 1 thr':>7s}")
+    print(head)
+    for eps in (0.0, 0.1):
+        for clock in CLOCKS:
+            base = None
+            n = N_TRAJ[clock, eps]
+            # The thread counts take turns, so that a disturbance hits them alike.
+            runs = {k: [] for k in threads}
+            for _ in range(args.repeat):
+                for k in threads:
+                    runs[k].append(run_bench(plant, NoiseSpec(epsilon=eps, clock=clock), n=n,
+                                             t_end=t_end, threads=k))
+            for k in threads:
+                r = min(runs[k], key=lambda x: x["seconds"])
+                r["compile_seconds"] = runs[k][0]["compile_seconds"]
+                r["repeat"] = args.repeat
+                r["command"] = (f"refsync bench --preset paper --epsilon {eps:g} --clock {clock} "
+                                f"--n {n} --t-end {t_end:g} --threads {k} --json")
+                rows.append(r)
+                base = base or r["events_per_second"]
+                print(f"{clock:10s} {eps:4.1f} {n:4d} {k:3d} {r['kernel']:>6s} {r['events']:9d} "
+                      f"{r['seconds']:8.3f} {r['events_per_second']:10.3g} "
+                      f"{1e9 / r['events_per_second']:8.0f} {r['compile_seconds']:9.2f} "
+                      f"{r['events_per_second'] / base:7.2f}", flush=True)
+    print()
+    print("# Fig. 4 workload: paper preset, eps = 0.1, distance clock, 10 trajectories over "
+          "[0, 1e6] s, 1 thread")
+    for record in (False, True):
+        r = best_of(args.repeat, plant, NoiseSpec(epsilon=0.1), n=10, t_end=1e6, threads=1,
+                    record=record)
+        r["workload"] = "fig4"
+        rows.append(r)
+        what = "events and states recorded" if record else "events counted"
+        print(f"{what:28s}: {r['events']} events in {r['seconds']:.4f} s "
+              f"({r['events_per_second']:.3g} events/s), compile {r['compile_seconds']:.2f} s",
+              flush=True)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,521 @@
+"""The event-queue kernel: exact simulation of plants with many display cases at a cost per
+switching event that does not grow with the number of cases N.
+
+It runs the same hybrid system, noise and event rules as
+:func:`refsync.kernels.ensemble.run_one_exact` for the exact method with the distance clock
+(any eps, including 0 and per-case values) and gives the same events up to rounding; only
+the bookkeeping differs (``docs/performance.md``):
+
+* **Lazy states.** A case's temperature is stored at its own last update time t_ref and
+  evaluated in closed form only when needed: at its own switching, when it is a candidate,
+  when the state is recorded. Closed-valve flows do not involve P. An open valve's does,
+  through ``int exp(-k (t - r)) P(r) dr``; one accumulator per distinct k = a + c,
+  ``Y_G(t) = int exp(-k_G (t - r)) (P(r) - P_c,G) dr`` advanced at each event, gives it in
+  O(1): ``T(t) = E T_ref + (f + g P_c) phi(k, t - t_ref) + g (Y_G(t) - E Y_G(t_ref))`` with
+  ``E = exp(-k (t - t_ref))``. Cases that differ in band, load, pressure step or eps share
+  k, so the presets and their grown plants need one accumulator; a plant with n distinct k
+  pays O(number of them with an open valve) per event. An accumulator restarts at 0 around
+  the current pressure whenever all its open valves are stored at the current time (and at
+  band resets), which keeps it small and its differences exact to rounding.
+* **Closed valves** (switching time independent of P): the switching time is computed once,
+  when the valve closes, and waits in a binary heap (:mod:`refsync.kernels.heap`).
+* **Open valves** (switching time depends on P): a pressure band [P_a, P_b] is kept around
+  the current pressure and the current mode's Pinf. While P stays in it, an open valve's
+  temperature is bounded below by the flow with P frozen at the band edge that cools fastest
+  (comparison principle); that flow's crossing time (closed form) is a lower bound on the
+  valve's switching time. Open valves wait in a second heap keyed by these bounds. At each
+  event only the open valves whose bound can come before the earliest known switching are
+  refined: their exact crossing in the current mode is found
+  (:func:`refsync.kernels.flows.open_cross_guess`, started from the crossing found in the
+  previous mode) and their bound is tightened from their current state. When P would leave
+  the band before the next event, the band is recentred and every open valve re-bounded
+  (O(open valves), rare; the band widens or narrows with the reset rate).
+* **Time.** Switching times are compared as exact relative times (``(t_ref - t) + s``), and
+  the clock is kept as a compensated sum (``t + tc``) so that a state's age is the sum of the
+  steps since it was stored, as in the dense kernel, not a difference of rounded absolute
+  times.
+
+Simultaneous switchings (times within the dense kernel's tie tolerance switch at one instant,
+in case order), the draw order (one draw per case at the start, then one per switching in
+case order within a tie), sample recording, buffer limits and Zeno detection follow the
+dense kernel.
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
+                       METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
+                       _samples_before)
+from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
+                    temp_closed)
+from .heap import heap_pop, heap_push, heapify
+
+INF = math.inf
+# Lower bounds are lowered by this much (absolute s, and relative to s and |t|) so that
+# rounding in the bound never hides a switching.
+LB_ABS = 1e-9
+LB_REL = 1e-12
+# Heap keys are rounded absolute times; candidates are taken this far (relative to |t|)
+# past the earliest key before comparing exact relative times.
+KEY_SLACK = 4e-15
+# Band half-width in units of the largest per-valve pressure step m_i / alpha (bar), and the
+# adaptation: widen when resets come more often than every MIN_EVENTS_PER_RESET events,
+# narrow when rarer than every MAX_EVENTS_PER_RESET.
+BAND_STEPS = 16.0
+MIN_EVENTS_PER_RESET = 64
+MAX_EVENTS_PER_RESET = 4096
+# Counters in qstats[r, :]: open-valve refinements, band resets, switchings, and the sum over
+# switchings of the number of open valves (for the mean share of open valves at events).
+QSTATS = ("refinements", "band_resets", "switchings", "open_valve_sum")
+
+
+@njit(cache=True)
+def _open_temp(Tref, d, Yref, Yg, k, g, f, Pc):
+    """Temperature (degrees C) of an open valve d seconds after it was stored as
+    (Tref, Yref), with its group's accumulator Yg (around P_c = Pc) at that time."""
+    x = k * d
+    if abs(x) < 1e-9:
+        em1 = -x * (1.0 - 0.5 * x)
+        ph = d * (1.0 - 0.5 * x)
+    else:
+        em1 = math.expm1(-x)
+        ph = -em1 / k
+    E = 1.0 + em1
+    return E * Tref + (f + g * Pc) * ph + g * (Yg - E * Yref)
+
+
+@njit(cache=True)
+def _open_lb(T, tq, k, g, f, L, Pa, Pb):
+    """Lower bound (absolute s) on the time at which an open valve at temperature T at time
+    tq cools to L, valid while P stays in [Pa, Pb]; inf if it cannot get there in the band."""
+    Pstar = Pb if g < 0.0 else Pa  # the band edge that cools fastest
+    s = frozen_cross(T, k, g * Pstar + f, L, -1.0)
+    if s == INF:
+        return INF
+    return tq + s - (LB_ABS + LB_REL * (s + abs(tq)))
+
+
+@njit(cache=True)
+def _level(q, valve_q, Tl, Tu, eps, U):
+    """Temperature level (degrees C) at which case q switches on its active facet."""
+    if valve_q:
+        return Tl[q] - U if eps[q] > 0.0 else Tl[q]
+    return Tu[q] + U if eps[q] > 0.0 else Tu[q]
+
+
+@njit(cache=True)
+def _age(q, t_now, tc, s, tref, cref):
+    """Seconds from case q's stored state to t_now + s: the clock is t_now + tc, with tc the
+    rounding error of the running sum of steps (compensated summation), so that ages are the
+    sums of the steps as in the dense kernel, not differences of rounded absolute times."""
+    return ((t_now - tref[q]) + (tc - cref[q])) + s
+
+
+@njit(cache=True)
+def _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Ynow, group, Pc, a, b, k, g, f):
+    """Temperature of case q at time t_now + s, with Ynow the accumulators then."""
+    d = _age(q, t_now, tc, s, tref, cref)
+    if Vr[q]:
+        gq = group[q]
+        return _open_temp(Tref[q], d, Yref[q], Ynow[gq], k[q], g[q], f[q], Pc[gq])
+    return temp_closed(Tref[q], a[q], b[q], d)
+
+
+@njit(cache=True)
+def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, group, kg,
+                  t, j, T, P, valve, lev, rng, ksample, status,
+                  record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x, ev_count,
+                  sample_dt, sm_x, sm_v, sm_count, qstats):
+    """Advance trajectory r to t_stop (arrays as in :func:`refsync.kernels.ensemble.run_ensemble`;
+    ``group[q]`` indexes the distinct open-valve rates ``kg``). ``qstats[r]`` accumulates
+    counters (see ``QSTATS``)."""
+    N = T.shape[1]
+    G = kg.shape[0]
+    Tr = T[r]
+    Vr = valve[r]
+    ev_cap = ev_t.shape[1]
+    t_now = t[r]
+    tc = 0.0                   # compensation: the clock is t_now + tc
+    Pn = P[r]
+
+    Lv = np.empty(N)           # level of the active facet, degrees C
+    tref = np.empty(N)         # time of the stored state, s (and cref: its compensation)
+    cref = np.zeros(N)
+    Tref = np.empty(N)         # stored temperature, degrees C
+    Yref = np.zeros(N)         # open: group accumulator at tref
+    scr = np.empty(N)          # closed: crossing time relative to tref
+    lbv = np.empty(N)          # open: lower bound on the switching time (absolute)
+    sx = np.empty(N)           # candidates: exact switching time relative to t_now
+    tx = np.full(N, -INF)      # open: the last exact switching time found (absolute), a guess
+    ck = np.empty(N)           # closed heap (keys: absolute switching times)
+    ci = np.empty(N, dtype=np.int64)
+    okk = np.empty(N)          # open heap (keys: lower bounds)
+    oi = np.empty(N, dtype=np.int64)
+    refl = np.empty(N, dtype=np.int64)
+    cand = np.empty(N, dtype=np.int64)
+    hold = np.empty(N, dtype=np.int64)
+    holdk = np.empty(N)
+    xs = np.empty(N)
+    Y = np.zeros(G)                        # accumulators at t_now
+    Pcg = np.zeros(G)                      # their reference pressures P_c, bar
+    Yt = np.zeros(G)
+    nog = np.zeros(G, dtype=np.int64)      # open valves per group
+    nrg = np.zeros(G, dtype=np.int64)      # of which refined at this event
+    act = np.empty(G, dtype=np.int64)      # groups with open valves
+    actpos = np.full(G, -1, dtype=np.int64)
+    nact = 0
+
+    msum = 0.0
+    msum_all = 0.0
+    mmax = 0.0
+    for q in range(N):
+        msum_all += m[q]
+        mmax = max(mmax, m[q])
+        if Vr[q]:
+            msum += m[q]
+    # P stays in [Pg_lo, Pg_hi]: every mode's Pinf lies in [beta, beta + sum m] / alpha.
+    Pg_lo = min(Pn, beta / alpha)
+    Pg_hi = max(Pn, (beta + msum_all) / alpha)
+    w = BAND_STEPS * mmax / alpha
+    if not w > 0.0:
+        w = 1e-3 * (Pg_hi - Pg_lo) + 1e-12
+
+    # Closed valves into their heap; open valves counted per group (bounded at the reset).
+    nc = 0
+    no = 0
+    for q in range(N):
+        Lv[q] = _level(q, Vr[q], Tl, Tu, eps, lev[r, q])
+        tref[q] = t_now
+        Tref[q] = Tr[q]
+        if Vr[q]:
+            gq = group[q]
+            if nog[gq] == 0:
+                act[nact] = gq
+                actpos[gq] = nact
+                nact += 1
+            nog[gq] += 1
+        else:
+            scr[q] = closed_cross_up(Tr[q], a[q], b[q], Lv[q])
+            nc = heap_push(ck, ci, nc, t_now + scr[q], q)
+
+    Pa = Pn
+    Pb = Pn
+    need_reset = True
+    ev_since_reset = MIN_EVENTS_PER_RESET  # no widening at the first reset
+    zero_steps = 0
+    nref = 0
+    while t_now < t_stop:
+        Pinf = (beta + msum) / alpha
+        dP = Pn - Pinf
+        band_checked = False
+        if need_reset:
+            # Recentre the band on [P now, Pinf] and re-bound every open valve from its
+            # state now; the accumulators restart at 0 around P_c = P now.
+            if ev_since_reset < MIN_EVENTS_PER_RESET:
+                w = min(2.0 * w, Pg_hi - Pg_lo + 1e-12)
+            elif ev_since_reset > MAX_EVENTS_PER_RESET:
+                w = 0.5 * w
+            ev_since_reset = 0
+            qstats[r, 1] += 1
+            for q in range(N):
+                if Vr[q]:
+                    xs[q] = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y, group,
+                                       Pcg, a, b, k, g, f)
+            lo = min(Pn, Pinf)
+            hi = max(Pn, Pinf)
+            Pa = min(max(lo - w, Pg_lo), lo)
+            Pb = max(min(hi + w, Pg_hi), hi)
+            for p in range(nact):
+                Y[act[p]] = 0.0
+                Pcg[act[p]] = Pn
+            no = 0
+            for q in range(N):
+                if Vr[q]:
+                    tref[q] = t_now
+                    cref[q] = tc
+                    Tref[q] = xs[q]
+                    Yref[q] = 0.0
+                    lbv[q] = _open_lb(xs[q], t_now + tc, k[q], g[q], f[q], Lv[q], Pa, Pb)
+                    okk[no] = lbv[q]
+                    oi[no] = q
+                    no += 1
+            heapify(okk, oi, no)
+            nref = 0
+            need_reset = False
+            band_checked = True
+
+        # Earliest closed switching (exact), then refine the open valves that can precede it.
+        s_best = INF
+        if nc > 0:
+            q = ci[0]
+            s_best = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
+        while no > 0:
+            tol_b = max(TIE_ATOL, TIE_RTOL * s_best) if s_best < INF else 0.0
+            if okk[0] > t_now + (tc + s_best + tol_b) + KEY_SLACK * (abs(t_now) + 1.0):
+                break
+            q, no = heap_pop(okk, oi, no)
+            gq = group[q]
+            Tq = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y, group, Pcg,
+                            a, b, k, g, f)
+            tref[q] = t_now
+            cref[q] = tc
+            Tref[q] = Tq
+            Yref[q] = Y[gq]
+            # The crossing found in an earlier mode is an excellent first guess in this one.
+            sg = open_cross_guess(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0,
+                                  tx[q] - (t_now + tc))
+            if sg == -1.0:
+                sg = open_cross(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0, 0.0)
+            sx[q] = sg
+            tx[q] = t_now + (tc + sg)
+            lbv[q] = _open_lb(Tq, t_now + tc, k[q], g[q], f[q], Lv[q], Pa, Pb)
+            refl[nref] = q
+            nref += 1
+            nrg[gq] += 1
+            qstats[r, 0] += 1
+            if sx[q] < s_best:
+                s_best = sx[q]
+        for p in range(nref):
+            q = refl[p]
+            gq = group[q]
+            if nrg[gq] == nog[gq]:
+                # Every open valve of the group is stored at t_now: restart its accumulator
+                # around the pressure now, which keeps it small (and its differences exact).
+                Y[gq] = 0.0
+                Pcg[gq] = Pn
+                Yref[q] = 0.0
+        for p in range(nref):
+            nrg[group[refl[p]]] = 0
+
+        step = s_best
+        switching = True
+        if t_now + s_best > t_stop:
+            step = t_stop - t_now
+            switching = False
+        if not band_checked and not (Pa <= Pinf <= Pb):
+            # P moves monotonically to Pinf: it stays in the band over the step iff its end does.
+            Pe = Pinf if step == INF else Pinf + dP * math.exp(-alpha * step)
+            tolP = 1e-12 * (abs(Pa) + abs(Pb))
+            if Pe < Pa - tolP or Pe > Pb + tolP:
+                need_reset = True
+                continue
+        if sample_dt > 0.0:
+            room = sm_x.shape[1] - sm_count[r]
+            if _samples_before(r, t_now + step, t0, sample_dt, ksample) > room:
+                step = t0 + (ksample[r] + room) * sample_dt - t_now
+                switching = False
+                status[r] = BUFFER_FULL
+
+        ncand = 0
+        if switching:
+            # The switchings at this instant: exact relative times within the tie tolerance.
+            tol = max(TIE_ATOL, TIE_RTOL * s_best)
+            key_max = t_now + (tc + s_best + tol) + KEY_SLACK * (abs(t_now) + s_best + 1.0)
+            nhold = 0
+            while nc > 0 and (nhold == 0 or ck[0] <= key_max):
+                key = ck[0]
+                q, nc = heap_pop(ck, ci, nc)
+                hold[nhold] = q
+                holdk[nhold] = key
+                nhold += 1
+                sx[q] = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
+                if sx[q] < s_best:
+                    s_best = sx[q]
+            step = s_best
+            tol = max(TIE_ATOL, TIE_RTOL * s_best)
+            p2 = 0
+            for p in range(nhold):
+                q = hold[p]
+                if sx[q] - s_best <= tol:
+                    cand[ncand] = q
+                    ncand += 1
+                else:
+                    hold[p2] = q
+                    holdk[p2] = holdk[p]
+                    p2 += 1
+            nhold = p2
+            for p in range(nref):
+                q = refl[p]
+                if sx[q] - s_best <= tol:
+                    cand[ncand] = q
+                    ncand += 1
+            # Case order within the tie (insertion sort: ties are short).
+            for p in range(1, ncand):
+                q = cand[p]
+                p2 = p - 1
+                while p2 >= 0 and cand[p2] > q:
+                    cand[p2 + 1] = cand[p2]
+                    p2 -= 1
+                cand[p2 + 1] = q
+            for p in range(nhold):
+                nc = heap_push(ck, ci, nc, holdk[p], hold[p])
+            full = record_events and ev_count[r] + ncand > ev_cap
+            if step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
+                status[r] = ZENO
+                full = True
+            if full:
+                # Stop before this instant; put the candidates back.
+                for p in range(ncand):
+                    q = cand[p]
+                    if not Vr[q]:
+                        nc = heap_push(ck, ci, nc, tref[q] + (cref[q] + scr[q]), q)
+                for p in range(nref):
+                    no = heap_push(okk, oi, no, lbv[refl[p]], refl[p])
+                nref = 0
+                if status[r] != ZENO:
+                    status[r] = BUFFER_FULL
+                break
+
+        if sample_dt > 0.0:
+            inclusive = (not switching) and t_now + step >= t_end
+            while True:
+                tau = t0 + ksample[r] * sample_dt
+                if tau > t_now + step or (tau == t_now + step and not inclusive):
+                    break
+                if sm_count[r] >= sm_x.shape[1]:
+                    status[r] = BUFFER_FULL
+                    break
+                s = tau - t_now
+                for p in range(nact):
+                    gq = act[p]
+                    Yt[gq] = open_state(Y[gq], kg[gq], 1.0, -Pcg[gq], Pinf, dP, alpha, s)[0]
+                c = sm_count[r]
+                for q in range(N):
+                    sm_x[r, c, q] = _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Yt,
+                                               group, Pcg, a, b, k, g, f)
+                    sm_v[r, c, q] = Vr[q]
+                sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
+                sm_count[r] = c + 1
+                ksample[r] += 1
+
+        # Advance the pressure and the accumulators over the step.
+        if step > 0.0:
+            for p in range(nact):
+                gq = act[p]
+                Y[gq] = open_state(Y[gq], kg[gq], 1.0, -Pcg[gq], Pinf, dP, alpha, step)[0]
+            Pn = Pinf + dP * math.exp(-alpha * step)
+        if not switching:
+            # Stored states keep their own times; only the clock moves.
+            for p in range(nref):
+                no = heap_push(okk, oi, no, lbv[refl[p]], refl[p])
+            nref = 0
+            t_new = t_stop if step == t_stop - t_now else t_now + step
+            tc += step - (t_new - t_now)  # exact: t_new and t_now are close
+            t_now = t_new
+            if status[r] == BUFFER_FULL:
+                break
+            continue
+        if step == 0.0:
+            zero_steps += 1
+        else:
+            zero_steps = 0
+
+        # States at the switching instant t_now + step.
+        if record_events and record_states:
+            for q in range(N):
+                xs[q] = _case_temp(q, t_now, tc, step, Vr, tref, cref, Tref, Yref, Y, group, Pcg,
+                                   a, b, k, g, f)
+        else:
+            for p in range(ncand):
+                q = cand[p]
+                if sx[q] == step and step > 0.0:
+                    xs[q] = Lv[q]  # it switches at its own exact level crossing
+                else:
+                    xs[q] = _case_temp(q, t_now, tc, step, Vr, tref, cref, Tref, Yref, Y, group,
+                                       Pcg, a, b, k, g, f)
+        t_new = t_now + step
+        bb = t_new - t_now
+        tc += (t_now - (t_new - bb)) + (step - bb)  # TwoSum: the rounding error of t_new
+        t_now = t_new
+        for p in range(ncand):
+            q = cand[p]
+            gq = group[q]
+            Vr[q] = 1 - Vr[q]
+            msum += m[q] if Vr[q] else -m[q]
+            j[r] += 1
+            U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, eps[q], rng[r])
+            lev[r, q] = U
+            Lv[q] = _level(q, Vr[q], Tl, Tu, eps, U)
+            tref[q] = t_now
+            cref[q] = tc
+            Tref[q] = xs[q]
+            if Vr[q]:
+                if nog[gq] == 0:
+                    Y[gq] = 0.0
+                    Pcg[gq] = Pn
+                    act[nact] = gq
+                    actpos[gq] = nact
+                    nact += 1
+                nog[gq] += 1
+                Yref[q] = Y[gq]
+                lbv[q] = _open_lb(xs[q], t_now + tc, k[q], g[q], f[q], Lv[q], Pa, Pb)
+                tx[q] = -INF
+                no = heap_push(okk, oi, no, lbv[q], q)
+            else:
+                nog[gq] -= 1
+                if nog[gq] == 0:
+                    # Drop the group from the active list (swap with the last).
+                    pos = actpos[gq]
+                    last = act[nact - 1]
+                    act[pos] = last
+                    actpos[last] = pos
+                    actpos[gq] = -1
+                    nact -= 1
+                scr[q] = closed_cross_up(xs[q], a[q], b[q], Lv[q])
+                nc = heap_push(ck, ci, nc, t_now + (tc + scr[q]), q)
+            if record_events:
+                c = ev_count[r]
+                ev_t[r, c] = t_now
+                ev_j[r, c] = j[r]
+                ev_case[r, c] = q
+                ev_valve[r, c] = Vr[q]
+                if record_states:
+                    for p2 in range(N):
+                        ev_x[r, c, p2] = xs[p2]
+                    ev_x[r, c, N] = Pn
+                ev_count[r] = c + 1
+        if msum < 0.0:  # rounding of the running sum when all valves close
+            msum = 0.0
+        # Refined open valves that did not switch go back with their tightened bounds.
+        for p in range(nref):
+            q = refl[p]
+            if Vr[q]:
+                no = heap_push(okk, oi, no, lbv[q], q)
+        nref = 0
+        ev_since_reset += ncand
+        qstats[r, 2] += ncand
+        qstats[r, 3] += no
+
+    # Write the lazily held states back at t_now.
+    for q in range(N):
+        Tr[q] = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y, group, Pcg,
+                           a, b, k, g, f)
+    P[r] = Pn
+    t[r] = t_now
+    if t_now >= t_end:
+        status[r] = FINISHED
+
+
+@njit(cache=True, parallel=True)
+def run_ensemble_queue(t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, group, kg,
+                       t, j, T, P, valve, lev, rng, ksample, status,
+                       record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x,
+                       ev_count, sample_dt, sm_x, sm_v, sm_count, qstats):
+    """Advance every running trajectory to t_stop with :func:`run_one_queue`."""
+    n = T.shape[0]
+    for r in prange(n):
+        if status[r] == FINISHED or status[r] == ZENO:
+            continue
+        status[r] = RUNNING
+        run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, group,
+                      kg, t, j, T, P, valve, lev, rng, ksample, status, record_events,
+                      record_states, ev_t, ev_j, ev_case, ev_valve, ev_x, ev_count, sample_dt,
+                      sm_x, sm_v, sm_count, qstats)
+
+
+def k_groups(k):
+    """Group index per case and the distinct open-valve rates k = a + c (1/s)."""
+    kg, group = np.unique(np.asarray(k, dtype=np.float64), return_inverse=True)
+    return group.astype(np.int64), kg
