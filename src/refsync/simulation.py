@@ -152,7 +152,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     clock = CLOCK_CODE[noise.clock]
     method = METHOD_CODE[noise.method]
     dt = float(noise.dt or 0.0)
-    K.init_levels(method, clock, eps, lev, aux, rng)
+    K.init_levels(method, clock, eps, lev, aux, rng, T, valve, arr["T_l"], arr["T_u"])
     use_queue = _use_queue_kernel(method, clock, eps)
     if use_queue:
         k_group, k_values = Q.k_groups(arr["k"])

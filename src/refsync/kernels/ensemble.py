@@ -169,15 +169,18 @@ def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, a, b, k, g, f, thr, direction
     with the window (s_in, s_out) of the neighbourhood."""
     s_in, s_out, forced = _clock_window(i, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha)
     if s_in == INF:
-        return INF, s_in, s_out
+        return INF, s_in, s_out, INF
     need = E_i - lam_i
     if need <= 0.0:
-        return s_in, s_in, s_out
+        return s_in, s_in, s_out, INF
     if not forced:
         total = integrate_intensity(i, s_in, s_out, clock, Tr, Vr, a, b, k, g, f, thr, direction,
                                     eps, Pinf, dP, alpha)
         if total < need:
-            return INF, s_in, s_out
+            # The trajectory may re-enter the neighbourhood later in this mode: stop there.
+            s_re = cross(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha,
+                         thr - direction * eps, direction, s_out)
+            return INF, s_in, s_out, s_re
     # Root of F(s) = int_{s_in}^s w - need on [s_in, s_out); F increases, F(s_out) > 0
     # (infinite at a forced end). Safeguarded Newton, F' = w, F evaluated from the last point
     # below the root.
@@ -190,19 +193,19 @@ def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, a, b, k, g, f, thr, direction
         F_x = F_lo + integrate_intensity(i, lo, x, clock, Tr, Vr, a, b, k, g, f, thr,
                                          direction, eps, Pinf, dP, alpha) if x > lo else F_lo
         if abs(F_x) <= 1e-13 * (1.0 + need):
-            return x, s_in, s_out
+            return x, s_in, s_out, INF
         if F_x < 0.0:
             lo = x
             F_lo = F_x
         else:
             hi = x
         if hi - lo <= 4e-16 * hi:
-            return hi, s_in, s_out
+            return hi, s_in, s_out, INF
         xn = x - F_x / w if (w > 0.0 and w < INF) else 0.5 * (lo + hi)
         if not (lo < xn < hi):
             xn = 0.5 * (lo + hi)
         x = xn
-    return hi, s_in, s_out
+    return hi, s_in, s_out, INF
 
 
 @njit(cache=True)
@@ -263,6 +266,7 @@ def run_one_exact(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
         Pinf = (beta + msum) / alpha
         dP = P[r] - Pinf
         s_min = INF
+        s_brk = INF  # earliest re-entry into a neighbourhood (a stop without switching)
         for q in range(N):
             direction = -1.0 if Vr[q] else 1.0
             thr = Tl[q] if Vr[q] else Tu[q]
@@ -272,15 +276,20 @@ def run_one_exact(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                                 direction, 0.0)
                 win_in[q] = INF
             else:
-                cand[q], win_in[q], win_out[q] = _clock_candidate(
+                cand[q], win_in[q], win_out[q], s_re = _clock_candidate(
                     q, lam[r, q], lev[r, q], clock, Tr, Vr, a, b, k, g, f, thr, direction,
                     eps[q], Pinf, dP, alpha)
+                if s_re < s_brk:
+                    s_brk = s_re
             if cand[q] < s_min:
                 s_min = cand[q]
         t_now = t[r]
         step = s_min
         switching = True
-        if t_now + s_min > t_stop:
+        if s_brk < s_min:
+            step = s_brk
+            switching = False
+        if t_now + step > t_stop:
             step = t_stop - t_now
             switching = False
         if sample_dt > 0.0:
@@ -471,10 +480,18 @@ def run_ensemble(t_stop, t_end, t0, method, dt, a, b, k, g, f, m, Tl, Tu, eps, a
 
 
 @njit(cache=True)
-def init_levels(method, clock, eps, lev, aux, rng):
-    """Draw the noise of each trajectory's initially active facets, in case order."""
+def init_levels(method, clock, eps, lev, aux, rng, T, valve, Tl, Tu):
+    """Draw the noise of each trajectory's initially active facets, in case order. A start
+    inside a neighbourhood (u0 > -eps) has survived to u0: the integral of h starts there, so
+    the distance clock's offset is uniform on [u0, eps] (one draw either way)."""
     n, N = lev.shape
     for r in range(n):
         for q in range(N):
-            lev[r, q] = _new_level(clock, method, eps[q], rng[r])
-            aux[r, q] = -INF
+            direction = -1.0 if valve[r, q] else 1.0
+            thr = Tl[q] if valve[r, q] else Tu[q]
+            lo = max(direction * (T[r, q] - thr), -eps[q])
+            if clock == CLOCK_DISTANCE and method == METHOD_EXACT:
+                lev[r, q] = lo + (eps[q] - lo) * uniform01(rng[r])
+            else:
+                lev[r, q] = exponential(rng[r])
+            aux[r, q] = lo if eps[q] > 0.0 else -INF
