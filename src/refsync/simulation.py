@@ -19,8 +19,10 @@ from .model.parameters import Plant
 from .noise.thickening import CLOCK_CODE, METHOD_CODE, NoiseSpec
 from .results.simulation_result import SimulationResult
 
-EVENTS_PER_CALL = 8192       # event buffer per trajectory and kernel call
-SAMPLES_PER_CALL = 65536     # sample buffer per trajectory and kernel call
+EVENTS_PER_CALL = 8192       # event buffer per trajectory and kernel call (at most)
+SAMPLES_PER_CALL = 65536     # sample buffer per trajectory and kernel call (at most)
+BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~32 M values
+                             # (256 MB); full buffers are flushed and the kernel resumes
 
 # --- kernel dispatch (docs/performance.md) -------------------------------------------------
 # "auto": the event-queue kernel (kernels/queue.py, cost per event independent of N) for the
@@ -159,7 +161,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
 
     # At least N + 1 slots, so that a simultaneous switching of every case fits in one call.
-    ev_cap = max(EVENTS_PER_CALL, N + 1) if record_events else 0
+    per_event = 3 + (N + 1 if record_states else 0)
+    ev_cap = min(EVENTS_PER_CALL, max(64, BUFFER_VALUES // (n * per_event)))
+    ev_cap = max(ev_cap, N + 1) if record_events else 0
     nx = N + 1 if record_states else 0
     ev_t = np.zeros((n, ev_cap))
     ev_j = np.zeros((n, ev_cap), dtype=np.int64)
@@ -169,7 +173,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     ev_count = np.zeros(n, dtype=np.int64)
     sdt = float(sample_dt or 0.0)
     n_samples = int(math.floor((t_end - t0) / sdt)) + 1 if sdt > 0 else 0
-    s_cap = min(SAMPLES_PER_CALL, n_samples) if sdt > 0 else 0
+    s_cap = min(SAMPLES_PER_CALL, max(64, BUFFER_VALUES // (n * (2 * N + 1))), n_samples) \
+        if sdt > 0 else 0
     sm_x = np.zeros((n, s_cap, N + 1))
     sm_v = np.zeros((n, s_cap, N), dtype=np.int8)
     sm_count = np.zeros(n, dtype=np.int64)
