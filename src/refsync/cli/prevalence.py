@@ -8,7 +8,7 @@ from ..analysis.prevalence import CI_METHODS, prevalence_curve, validate_epsilon
 from ..analysis.sync import METRICS
 from ..noise.thickening import CLOCKS, METHODS
 from ..results.io import check_overwrite
-from .common import echo_json, horizon, plant_options
+from .common import echo_json, horizon, make_noise, plant_options
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -47,12 +47,8 @@ def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, me
     """Estimate the prevalence of synchronization f(eps): the share of cooling episodes whose
     pressure peak is closer to the synchronized orbit's peak than to one case's, with a 95 %
     confidence interval across trajectories."""
-    v.choice(clock, "--clock", CLOCKS)
-    v.choice(method, "--method", METHODS)
-    if dt is not None:
-        dt = v.in_range(dt, "--dt", 0.0, None, lo_open=True)
-    if method == "sampled" and dt is None:
-        v.fail("--dt", None, "a step > 0 s (required by --method sampled)", "missing")
+    # The clock, method and dt checks of every noisy command; eps is a grid here (below).
+    dt = make_noise("0", clock, method, dt).dt
     v.choice(metric, "--metric", METRICS)
     v.choice(ci_method, "--ci", CI_METHODS)
     eps = validate_epsilons(epsilon, plant, "--epsilon")
