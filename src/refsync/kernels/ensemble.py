@@ -71,36 +71,51 @@ def _speed(s, Tr, Vr, a, b, k, g, f, Pinf, dP, alpha):
 
 
 @njit(cache=True)
-def _intensity(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
-    """h(u_i(x(s))) times d(clock)/ds for case i, at relative time s."""
+def _intensity_rounding(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
+    """(h(u_i) d(clock)/ds, its rounding error). Near the forced point u = eps the gap eps - u
+    is a difference of nearly equal numbers, so the integrand carries a relative error of about
+    2.2e-16 (|T| + |thr| + eps) / gap: no quadrature can resolve it below that."""
     Ti = temp(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha, s)
     u = direction * (Ti - thr)
     if u < -eps:
-        return 0.0
+        return 0.0, 0.0
     gap = eps - u
     if gap <= 0.0:
-        return INF
+        return INF, INF
     w = 1.0 / gap
     if clock == CLOCK_ARCLENGTH:
         w *= _speed(s, Tr, Vr, a, b, k, g, f, Pinf, dP, alpha)
-    return w
+    return w, w * 2.2e-16 * (abs(Ti) + abs(thr) + eps) / gap
+
+
+@njit(cache=True)
+def _intensity(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
+    """h(u_i(x(s))) times d(clock)/ds for case i, at relative time s."""
+    return _intensity_rounding(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf,
+                               dP, alpha)[0]
 
 
 @njit(cache=True)
 def _gk15(i, lo, hi, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
+    """(integral, error estimate, rounding floor) of the intensity on [lo, hi], Kronrod 15."""
     c = 0.5 * (lo + hi)
     hw = 0.5 * (hi - lo)
-    fc = _intensity(i, c, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha)
+    fc, rc = _intensity_rounding(i, c, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf,
+                                 dP, alpha)
     rk = fc * WGK[7]
     rg = fc * WG[3]
+    rr = rc * WGK[7]
     for q in range(7):
         x = hw * XGK[q]
-        f1 = _intensity(i, c - x, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha)
-        f2 = _intensity(i, c + x, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha)
+        f1, r1 = _intensity_rounding(i, c - x, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
+                                     Pinf, dP, alpha)
+        f2, r2 = _intensity_rounding(i, c + x, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
+                                     Pinf, dP, alpha)
         rk += WGK[q] * (f1 + f2)
+        rr += WGK[q] * (r1 + r2)
         if q % 2 == 1:
             rg += WG[q // 2] * (f1 + f2)
-    return rk * hw, abs((rk - rg) * hw)
+    return rk * hw, abs((rk - rg) * hw), rr * hw
 
 
 @njit(cache=True)
@@ -119,8 +134,12 @@ def integrate_intensity(i, lo, hi, clock, Tr, Vr, a, b, k, g, f, thr, direction,
         n -= 1
         x0 = stack_lo[n]
         x1 = stack_hi[n]
-        val, err = _gk15(i, x0, x1, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha)
-        if (err <= 1e-14 + 1e-13 * abs(val)) or n >= 198 or (x1 - x0) <= 1e-14 * (1.0 + abs(x1)):
+        val, err, floor = _gk15(i, x0, x1, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
+                                Pinf, dP, alpha)
+        # Accept at the requested accuracy, or once the error estimate is at the integrand's
+        # own rounding level (refining further only chases rounding noise near u = eps).
+        if (err <= 1e-14 + 1e-13 * abs(val) or err <= 50.0 * floor or n >= 198
+                or (x1 - x0) <= 1e-14 * (1.0 + abs(x1))):
             total += val
         else:
             m = 0.5 * (x0 + x1)
