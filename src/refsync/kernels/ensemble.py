@@ -228,6 +228,24 @@ def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, a, b, k, g, f, thr, direction
 
 
 @njit(cache=True)
+def record_event(r, t_ev, j_ev, q, valve_q, X, P_ev, record_states, ev_t, ev_j, ev_case,
+                 ev_valve, ev_x, ev_count):
+    """Append one switching (time, jump, 0-based case, new valve, state X[0..N-1], P) to
+    trajectory r's event buffer (the caller checked there is room)."""
+    c = ev_count[r]
+    ev_t[r, c] = t_ev
+    ev_j[r, c] = j_ev
+    ev_case[r, c] = q
+    ev_valve[r, c] = valve_q
+    if record_states:
+        N = X.shape[0]
+        for p in range(N):
+            ev_x[r, c, p] = X[p]
+        ev_x[r, c, N] = P_ev
+    ev_count[r] = c + 1
+
+
+@njit(cache=True)
 def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, Pinf, dP, alpha, a, b, k, g, f,
                     t0, sample_dt, ksample, sm_x, sm_v, sm_count):
     """Write the samples with t_from <= t0 + k dt < t_to (<= t_to if inclusive). Returns False
@@ -358,16 +376,8 @@ def run_one_exact(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                 lam[r, q] = 0.0
                 lev[r, q] = _new_level(clock, METHOD_EXACT, eps[q], rng[r])
                 if record_events:
-                    c = ev_count[r]
-                    ev_t[r, c] = t[r]
-                    ev_j[r, c] = j[r]
-                    ev_case[r, c] = q
-                    ev_valve[r, c] = Vr[q]
-                    if record_states:
-                        for p in range(N):
-                            ev_x[r, c, p] = Tr[p]
-                        ev_x[r, c, N] = P[r]
-                    ev_count[r] = c + 1
+                    record_event(r, t[r], j[r], q, Vr[q], Tr, P[r], record_states, ev_t, ev_j,
+                                 ev_case, ev_valve, ev_x, ev_count)
         if msum < 0.0:  # rounding of the running sum when all valves close
             msum = 0.0
     if t[r] >= t_end:
@@ -459,16 +469,8 @@ def run_one_sampled(r, t_stop, t_end, t0, dt, a, b, k, g, f, m, Tl, Tu, eps, alp
                 aux[r, q] = -INF
                 lev[r, q] = _new_level(clock, METHOD_SAMPLED, e, rng[r])
                 if record_events:
-                    c = ev_count[r]
-                    ev_t[r, c] = t[r]
-                    ev_j[r, c] = j[r]
-                    ev_case[r, c] = q
-                    ev_valve[r, c] = Vr[q]
-                    if record_states:
-                        for p in range(N):
-                            ev_x[r, c, p] = Tr[p]
-                        ev_x[r, c, N] = P[r]
-                    ev_count[r] = c + 1
+                    record_event(r, t[r], j[r], q, Vr[q], Tr, P[r], record_states, ev_t, ev_j,
+                                 ev_case, ev_valve, ev_x, ev_count)
         if msum < 0.0:
             msum = 0.0
     if t[r] >= t_end:

@@ -47,7 +47,7 @@ from numba import njit, prange
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
-                       _samples_before)
+                       _samples_before, record_event)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
 from .heap import heap_pop, heap_push, heapify
@@ -466,16 +466,8 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                 scr[q] = closed_cross_up(xs[q], a[q], b[q], Lv[q])
                 nc = heap_push(ck, ci, nc, t_now + (tc + scr[q]), q)
             if record_events:
-                c = ev_count[r]
-                ev_t[r, c] = t_now
-                ev_j[r, c] = j[r]
-                ev_case[r, c] = q
-                ev_valve[r, c] = Vr[q]
-                if record_states:
-                    for p2 in range(N):
-                        ev_x[r, c, p2] = xs[p2]
-                    ev_x[r, c, N] = Pn
-                ev_count[r] = c + 1
+                record_event(r, t_now, j[r], q, Vr[q], xs, Pn, record_states, ev_t, ev_j,
+                             ev_case, ev_valve, ev_x, ev_count)
         if msum < 0.0:  # rounding of the running sum when all valves close
             msum = 0.0
         # Refined open valves that did not switch go back with their tightened bounds.
