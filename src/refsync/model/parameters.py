@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import validation as v
+from .compressor import Compressor  # noqa: F401  (type of Plant.compressor)
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,10 @@ class Plant:
     alpha : 1/s, compressor draw rate of the suction manifold.
     beta : bar / s, constant inflow to the suction manifold.
     name : label recorded in results' provenance (preset name or config file).
+    compressor : the compressor rack (:class:`refsync.model.compressor.Compressor`), or None
+        for the paper's fixed-capacity manifold (alpha, beta constant). With a rack, alpha and
+        beta depend on the running stages and ``alpha``/``beta`` here are the values with every
+        stage running (for descriptions only).
     """
 
     cases: tuple[CaseParameters, ...]
@@ -86,6 +91,7 @@ class Plant:
     beta: float
     name: str = "custom"
     sizing: dict = field(default_factory=dict, compare=False)
+    compressor: "Compressor | None" = None
 
     def __post_init__(self):
         object.__setattr__(self, "cases", tuple(self.cases))
