@@ -84,3 +84,27 @@ def test_grids_equal_the_stored_ones(stored, name):
     t, x = dense_trajectory(run, run.n_trajectories - 1, max_step=5.0, plant=plant)
     _close(t, stored[p + "dense_t"])
     _close(x, stored[p + "dense_x"])
+
+
+def test_kernels_read_the_case_table_by_its_column_constants(stored):
+    """The packed plant: columns named by the constants hold Plant.as_arrays(); a table with
+    a further column (as the simulation kernels' may have) gives the same states."""
+    from refsync.kernels import plant_arrays as pa
+    from refsync.kernels.intensity import dense_kernel
+    run, plant, _, _ = _case(stored, "physical_noisy")
+    cases, manifold = pa.case_table(plant), pa.manifold_array(plant)
+    arr = plant.as_arrays()
+    assert cases.shape == (plant.n_cases, pa.CASE_COLS) and cases.flags.c_contiguous
+    for name, col in zip(pa.CASE_COLUMNS, (pa.CASE_A, pa.CASE_B, pa.CASE_K, pa.CASE_G,
+                                           pa.CASE_F, pa.CASE_M, pa.CASE_TL, pa.CASE_TU)):
+        np.testing.assert_array_equal(cases[:, col], arr[name])
+    assert manifold[pa.MANIFOLD_ALPHA] == plant.alpha and manifold[pa.MANIFOLD_BETA] == plant.beta
+    wide = np.ascontiguousarray(np.hstack([cases, np.full((plant.n_cases, 1), np.nan)]))
+    X0 = run.init[0].astype(np.float64)
+    V = np.array([1, 0], dtype=np.int8)
+    times = np.linspace(0.0, 40.0, 9)
+    out, out_wide = np.empty((9, 3)), np.empty((9, 3))
+    dense_kernel(0.0, 40.0, X0, V, cases, manifold, times, out)
+    dense_kernel(0.0, 40.0, X0, V, wide, manifold, times, out_wide)
+    np.testing.assert_array_equal(out, out_wide)
+    assert np.all(np.isfinite(out)) and out[-1, 2] != out[0, 2]

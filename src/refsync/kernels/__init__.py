@@ -1,2 +1,46 @@
 """Compiled kernels (numba) on plain arrays: closed-form flows, crossings, quadrature, the
-ensemble simulation loop, and a counter-free per-trajectory random stream."""
+ensemble simulation loop, the curve intensity, and a counter-free per-trajectory random stream.
+
+Developer note
+--------------
+Every numba-compiled function of refsync lives in this package; the layers above
+(``refsync.simulation``, ``refsync.analysis``, ...) check the input, pack it into arrays, call a
+kernel and wrap its output arrays in result objects. Modules:
+
+``flows``
+    Closed-form flows of a mode (pressure, closed/open temperature, rate) and exact level
+    crossings; scalar arguments, shared by all kernels.
+``ensemble``
+    The dense simulation kernel (exact and sampled methods, switching noise, every clock).
+``queue``, ``heap``
+    The event-queue simulation kernel (cost per event independent of N) and its binary heaps.
+``rng``
+    xoshiro256** streams, one uint64[4] state per trajectory.
+``quadrature``
+    Gauss-Kronrod (7-15) nodes and weights for the integrated hazard of the noise clocks.
+``intensity``
+    The curve-intensity estimators E[Z(A_i, I)] (exact crossings and quadrature per cell, the
+    paper's sample counting, dense evaluation of a trajectory) of
+    :mod:`refsync.analysis.intensity`.
+``plant_arrays``
+    The packed plant the intensity kernels take, with its column constants.
+
+Conventions for packed arrays
+-----------------------------
+* The plant is passed as a per-case table ``cases`` float64 [N, CASE_COLS] (row i = case
+  i + 1; columns CASE_A, CASE_B, CASE_K, CASE_G, CASE_F, CASE_M, CASE_TL, CASE_TU holding a, b,
+  k = a + c, g = d, f = b + e, m, T_l, T_u) and a manifold array float64 [2]
+  (MANIFOLD_ALPHA, MANIFOLD_BETA) = (alpha, beta); see :mod:`refsync.kernels.plant_arrays`,
+  whose ``case_table(plant)`` and ``manifold_array(plant)`` build them. Kernels index columns
+  only through the named constants (module globals, compiled in as constants), never by bare
+  numbers, so a column can be added without touching them.
+* Arrays are C-contiguous float64 (states, times, coefficients), int8 (valves), int64
+  (indices, counts); units are those of the model: s, degrees C, bar.
+* A coordinate index c is 0..N-1 for T_{c+1} and N for P; case indices inside kernels are
+  0-based (1-based in event tables).
+* Outputs are written into arrays the caller allocates (grids, buffers, counters); a kernel
+  allocates only small per-trajectory scratch.
+* As of this note the simulation kernels (``ensemble``, ``queue``) still take one argument
+  per coefficient; issue 10 (item 5) moves them to packed tables with the same column
+  indices.
+"""
