@@ -10,7 +10,7 @@ reported apart as ``compile_seconds``; each row keeps the fastest of ``--repeat`
 (the machine may be shared). Rates: switching segments per second for ``exact`` (every
 segment is processed once per plane), samples per second for ``samples``.
 
-    python benchmarks/bench_intensity.py            # the paper's setting (about a minute)
+    python benchmarks/bench_intensity.py            # the paper's setting (1 to 2 minutes)
     python benchmarks/bench_intensity.py --quick    # n = 4, t_end = 1e5 s, 60 cells, dt = 2 s
 
 The script uses the public API only, so it times any checkout: run it with
