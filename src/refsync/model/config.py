@@ -22,6 +22,18 @@ Layout (all tables optional; see ``docs/config.md``)::
     [distribution]              # per-case values drawn at random (heterogeneous plants)
     seed = 1
     T_u = { uniform = [4.5, 5.5] }       # or { normal = [mean, sd] }
+
+    [compressor]                # a rack of equal stages (docs/compressor.md); without it the
+    stages = 4                  # manifold is the paper's fixed-capacity one
+    stage_flow = 0.07           # m^3/s per stage, with V_suc, drho_suc0, a_rho, b_rho,
+                                # m_r_const from [physical] (default Table 1), or instead:
+    # alpha_stage = 0.014       # 1/s      alpha(s) = s alpha_stage
+    # beta_0 = 0.0087           # bar/s    beta(s) = beta_0 + s beta_stage
+    # beta_stage = -0.0012      # bar/s
+    p_on = 1.0                  # bar
+    p_off = 0.6                 # bar, below p_on
+    min_step_s = 30             # s, > 0 when stages > 1
+    start_stages = 4            # stages running at t = 0 (default all)
 """
 from __future__ import annotations
 
@@ -33,6 +45,7 @@ import numpy as np
 
 from .. import validation as v
 from ..errors import InputError
+from .compressor import Compressor
 from .parameters import CaseParameters, Plant
 from .physical import PhysicalParameters, plant_from_physical
 from .presets import preset as _preset
@@ -41,7 +54,9 @@ from .sizing import size_manifold
 CASE_KEYS = tuple(f.name for f in dataclasses.fields(CaseParameters))
 PHYSICAL_KEYS = tuple(f.name for f in dataclasses.fields(PhysicalParameters))
 TOP_KEYS = ("preset", "name", "n_cases", "sizing", "physical", "manifold", "case", "cases",
-            "distribution")
+            "distribution", "compressor")
+COMPRESSOR_KEYS = ("stages", "stage_flow", "alpha_stage", "beta_0", "beta_stage", "p_on", "p_off",
+                   "min_step_s", "start_stages")
 
 
 def _check_keys(table: dict, allowed, where: str) -> None:
@@ -112,7 +127,56 @@ def plant_from_dict(data: dict, where: str = "config", default_name: str = "conf
         cases = _draw_cases(cases, dist, f"{where} [distribution]")
 
     plant = dataclasses.replace(plant, cases=tuple(cases), name=name, **changes)
+    if "compressor" in data:
+        if manifold:
+            v.fail(f"{where} [manifold]", sorted(manifold), "either [manifold] or [compressor] "
+                   "(a rack sets alpha and beta per stage)", "given with [compressor]")
+        phys = PhysicalParameters(**phys) if "physical" in data else PhysicalParameters()
+        plant = plant.with_compressor(_compressor(data["compressor"], where, plant, phys))
     return plant.validated(where)
+
+
+def _compressor(table, where: str, plant: Plant, phys: PhysicalParameters) -> Compressor:
+    """The [compressor] table: stage_flow (m^3/s, with the [physical] manifold scaled as the
+    plant's cases were) or alpha_stage, beta_0 and beta_stage; every key checked."""
+    _check_keys(table, COMPRESSOR_KEYS, f"{where} [compressor]")
+    src = lambda key: f"{where} key compressor.{key}"  # noqa: E731
+    if "stages" not in table:
+        v.fail(src("stages"), None, "an integer in [1, 64] (the number of stages)")
+    stages = v.as_int(table["stages"], src("stages"), 1, 64)
+    coeffs = [k for k in ("alpha_stage", "beta_0", "beta_stage") if k in table]
+    if "stage_flow" in table and coeffs:
+        v.fail(src(coeffs[0]), table[coeffs[0]], "either stage_flow or alpha_stage, beta_0 and "
+               "beta_stage, not both", "given with stage_flow")
+    if "stage_flow" not in table and len(coeffs) != 3:
+        missing = "stage_flow" if not coeffs else next(
+            k for k in ("alpha_stage", "beta_0", "beta_stage") if k not in table)
+        v.fail(src(missing), None, "stage_flow (m^3/s) or all of alpha_stage, beta_0, beta_stage")
+    for key in ("p_on", "p_off"):
+        if key not in table:
+            v.fail(src(key), None, "a pressure in bar")
+    p_on = v.in_range(table["p_on"], src("p_on"), 0.0, None, lo_open=True)
+    p_off = v.in_range(table["p_off"], src("p_off"), 0.0, None)
+    if not p_off < p_on:
+        v.fail(src("p_off"), p_off, f"p_off < p_on = {p_on:g} bar", "not below p_on")
+    min_step = v.in_range(table.get("min_step_s", 30.0), src("min_step_s"), 0.0, None)
+    if stages > 1 and not min_step > 0:
+        v.fail(src("min_step_s"), min_step, "> 0 s when stages > 1", "not positive")
+    start = v.as_int(table.get("start_stages", stages), src("start_stages"), 0, stages)
+    if "stage_flow" in table:
+        flow = v.in_range(table["stage_flow"], src("stage_flow"), 0.0, None, lo_open=True)
+        # size_manifold scaled m by m_scale: the suction volume (and m_r,const) by 1 / m_scale.
+        scale = 1.0 / plant.sizing.get("m_scale", 1.0)
+        rack = Compressor.from_stage_flow(stages, flow, p_on, p_off, min_step, start, phys, scale)
+        if rack.beta(stages) < 0:
+            v.fail(src("stage_flow"), flow, f"<= {phys.m_r_const * scale / (stages * phys.b_rho):g} "
+                   "m^3/s (m_r,const / (stages b_rho)), so that beta(K) >= 0 (else the pressure "
+                   "can become negative)", "too large")
+    else:
+        c = {k: v.as_float(table[k], src(k)) for k in ("alpha_stage", "beta_0", "beta_stage")}
+        rack = Compressor(stages=stages, p_on=p_on, p_off=p_off, min_step_s=min_step,
+                          start_stages=start, **c)
+    return rack.validated(f"{where} key compressor", sep=".")
 
 
 def _draw_cases(cases, dist: dict, where: str):

@@ -43,8 +43,9 @@ class CaseParameters:
     T_u: float = 5.0
     m: float = 1.0
 
-    def validated(self, source: str = "case", p_max: float | None = None) -> "CaseParameters":
-        """Check the case; ``p_max`` (bar) is the largest pressure the plant can reach."""
+    def validated(self, source: str = "case", p_max: float | None = None,
+                  p_min: float = 0.0) -> "CaseParameters":
+        """Check the case; ``p_min``, ``p_max`` (bar) bound the pressure the plant can reach."""
         for f in ("a", "b", "c", "d", "e", "T_l", "T_u", "m"):
             v.as_float(getattr(self, f), f"{source} {f}")
         v.in_range(self.a, f"{source} a", 0.0, None, lo_open=True)
@@ -62,12 +63,20 @@ class CaseParameters:
                    "too small")
         # The open valve must cool the case at its cut-in temperature for every reachable
         # pressure, or the temperature leaves the band upwards while the valve is open.
-        worst_p = 0.0 if self.d <= 0 else (p_max if p_max is not None else 0.0)
+        worst_p = p_min if self.d <= 0 else (p_max if p_max is not None else 0.0)
         rate = -(self.a + self.c) * self.T_u + self.d * worst_p + self.b + self.e
         if not rate < 0:
             v.fail(f"{source} e", self.e, f"e < {(self.a + self.c) * self.T_u - self.d * worst_p - self.b:g}"
                    " so that the open valve cools the case at T_u", "too large")
         return self
+
+    def cooling_pressure(self) -> float | None:
+        """bar: the pressure P* at which the open valve stops cooling the case at T_u
+        (rate -(a + c) T_u + d P + b + e = 0); it cools for P > P* when d < 0 and for P < P*
+        when d > 0. None when d = 0 (no dependence on P)."""
+        if self.d == 0:
+            return None
+        return ((self.a + self.c) * self.T_u - self.b - self.e) / self.d
 
 
 @dataclass(frozen=True)
@@ -105,10 +114,36 @@ class Plant:
             v.fail(f"{source} cases", self.n_cases, "at least one display case", "too few")
         v.in_range(self.alpha, f"{source} alpha", 0.0, None, lo_open=True)
         v.in_range(self.beta, f"{source} beta", 0.0, None)
-        p_max = (self.beta + sum(c.m for c in self.cases)) / self.alpha
-        for i, c in enumerate(self.cases, start=1):
-            c.validated(f"{source}, case {i}", p_max)
+        m_sum = sum(c.m for c in self.cases)
+        if self.compressor is None:
+            p_max = (self.beta + m_sum) / self.alpha
+            for i, c in enumerate(self.cases, start=1):
+                c.validated(f"{source}, case {i}", p_max)
+            return self
+        self._validate_rack(source, m_sum)
         return self
+
+    def _validate_rack(self, source: str, m_sum: float) -> None:
+        """The rack on its own, then against the cases: the pressure must stay where every
+        case's open valve cools at T_u (the condition of CaseParameters.validated with the
+        rack's reachable range, :meth:`Compressor.pressure_range`)."""
+        rack = self.compressor.validated(f"{source} compressor", sep=".")
+        p_lo, p_hi = rack.pressure_range(m_sum)
+        for i, c in enumerate(self.cases, start=1):
+            p_star = c.cooling_pressure()
+            if p_star is None:
+                continue
+            if c.d > 0 and not p_hi < p_star:
+                v.fail(f"{source} compressor", f"P up to {p_hi:.4g} bar",
+                       f"a rack that holds P below {p_star:.4g} bar, where case {i}'s open valve "
+                       "still cools at T_u (more stages or stage flow, a lower p_on or a "
+                       "shorter min_step_s)", "too small")
+            if c.d < 0 and not p_lo > p_star:
+                v.fail(f"{source} compressor", f"P down to {p_lo:.4g} bar",
+                       f"a rack that holds P above {p_star:.4g} bar, where case {i}'s open "
+                       "valve still cools at T_u (fewer stages or less stage flow)", "too large")
+        for i, c in enumerate(self.cases, start=1):
+            c.validated(f"{source}, case {i}", p_hi, p_lo)
 
     def with_cases(self, n: int) -> "Plant":
         """The same plant with ``n`` copies of its first case, the manifold sized by
@@ -118,6 +153,15 @@ class Plant:
 
     def replace(self, **changes) -> "Plant":
         return dataclasses.replace(self, **changes)
+
+    def with_compressor(self, compressor: "Compressor | None") -> "Plant":
+        """The plant on the rack ``compressor`` (None: the fixed-capacity manifold, alpha and
+        beta kept); ``alpha``/``beta`` become the rack's all-stages values."""
+        if compressor is None:
+            return dataclasses.replace(self, compressor=None)
+        K = compressor.stages
+        return dataclasses.replace(self, compressor=compressor, alpha=compressor.alpha(K),
+                                   beta=compressor.beta(K))
 
     def as_arrays(self) -> dict[str, np.ndarray]:
         """Plain per-case arrays for the compiled kernels.
@@ -135,16 +179,22 @@ class Plant:
         return all(c == self.cases[0] for c in self.cases)
 
     def to_dict(self) -> dict:
-        return {
+        """Plain parameters for provenance; a ``compressor`` table only with a rack (so the
+        fixed-capacity plant's provenance is unchanged)."""
+        out = {
             "name": self.name,
             "alpha": self.alpha,
             "beta": self.beta,
             "cases": [dataclasses.asdict(c) for c in self.cases],
         }
+        if self.compressor is not None:
+            out["compressor"] = self.compressor.to_dict()
+        return out
 
     def describe(self) -> str:
         c = self.cases[0]
         het = "" if self.identical_cases() else " (heterogeneous)"
         return (f"{self.name}: N={self.n_cases}{het}, a={c.a:g}, b={c.b:g}, c={c.c:g}, d={c.d:g}, "
                 f"e={c.e:g}, alpha={self.alpha:g}, beta={self.beta:g}, m={c.m:g}, "
-                f"band=[{c.T_l:g}, {c.T_u:g}]")
+                f"band=[{c.T_l:g}, {c.T_u:g}]"
+                + ("" if self.compressor is None else "; " + self.compressor.describe()))
