@@ -112,6 +112,8 @@ class Plant:
     def validated(self, source: str = "plant") -> "Plant":
         if self.n_cases < 1:
             v.fail(f"{source} cases", self.n_cases, "at least one display case", "too few")
+        if self.compressor is not None:  # the rack first: alpha, beta below are its full-rack values
+            self.compressor.validated(f"{source} compressor", sep=".")
         v.in_range(self.alpha, f"{source} alpha", 0.0, None, lo_open=True)
         v.in_range(self.beta, f"{source} beta", 0.0, None)
         m_sum = sum(c.m for c in self.cases)
