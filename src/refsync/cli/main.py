@@ -19,6 +19,7 @@ COMMANDS = [
     ("simulate", "simulate"),
     ("bench", "bench"),
     ("prevalence", "prevalence"),
+    ("costs", "costs"),
     ("reproduce", "reproduce"),
     ("sweep", "sweep"),
     ("sweep-plot", "sweep_plot"),
