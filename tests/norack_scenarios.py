@@ -1,0 +1,52 @@
+"""Scenarios of the bit-identity test without a rack (tests/test_norack_bitwise.py): each
+runs refsync.simulate on a plant without a compressor and returns the event columns and the
+final states as numpy arrays. Shared with tests/data/make_norack_expected.py, which stored
+the expectations with the code before the packed-array kernels (issue 10)."""
+import numpy as np
+
+import refsync
+import refsync.simulation as S
+from refsync.noise.thickening import NoiseSpec
+
+SCENARIOS = {
+    # name: (preset, n_cases, eps, clock, method, dt, kernel, n, t_end, init)
+    "paper_det_queue": ("paper", None, 0.0, "distance", "exact", None, "auto", 1, 3000.0,
+                        [0.0, 2.5, 0.8]),
+    "paper_det_dense": ("paper", None, 0.0, "distance", "exact", None, "dense", 1, 3000.0,
+                        [0.0, 2.5, 0.8]),
+    "paper_dist_queue": ("paper", None, 0.1, "distance", "exact", None, "auto", 3, 3000.0,
+                         [1.0, 3.0, 0.5]),
+    "paper_dist_dense": ("paper", None, 0.1, "distance", "exact", None, "dense", 3, 3000.0,
+                         [1.0, 3.0, 0.5]),
+    "paper_time_dense": ("paper", None, 0.2, "time", "exact", None, "auto", 2, 1500.0,
+                         [1.0, 3.0, 0.5]),
+    "paper_arc_dense": ("paper", None, 0.2, "arclength", "exact", None, "auto", 2, 800.0,
+                        [1.0, 3.0, 0.5]),
+    "paper_sampled": ("paper", None, 0.2, "time", "sampled", 1.0, "auto", 2, 1500.0,
+                      [1.0, 3.0, 0.5]),
+    "physical_dist_queue": ("physical", None, 0.1, "distance", "exact", None, "auto", 2,
+                            5000.0, [0.0, 2.5, 0.8]),
+    "physical10_dist_queue": ("physical", 10, 0.1, "distance", "exact", None, "auto", 2,
+                              2000.0, None),
+    "physical10_dist_dense": ("physical", 10, 0.1, "distance", "exact", None, "dense", 2,
+                              2000.0, None),
+}
+
+
+def run_scenario(name):
+    preset, n_cases, eps, clock, method, dt, kernel, n, t_end, init = SCENARIOS[name]
+    plant = refsync.preset(preset, n_cases=n_cases)
+    if init is None:
+        from refsync.benchmarking import spread_start
+        init = spread_start(plant)
+    old = S.KERNEL
+    S.KERNEL = kernel
+    try:
+        res = S.simulate(plant, t_end, [init], noise=NoiseSpec(epsilon=eps, clock=clock,
+                                                               method=method, dt=dt),
+                         n=n, seed=7, threads=1, progress=False)
+    finally:
+        S.KERNEL = old
+    ev = res.events
+    cols = {c: ev[c].to_numpy() for c in ev.columns}
+    return cols, np.column_stack([res.final, res.final_valves])
