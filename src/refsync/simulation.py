@@ -13,6 +13,7 @@ from . import __version__
 from . import validation as v
 from .errors import SimulationError, ZenoError
 from .kernels import ensemble as K
+from .kernels import layout as LY
 from .kernels import queue as Q
 from .kernels.rng import seed_states
 from .model.parameters import Plant
@@ -36,10 +37,15 @@ KERNEL = "auto"
 LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its counters
 
 
-def _use_queue_kernel(method: int, clock: int, eps) -> bool:
+def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False) -> bool:
     if KERNEL == "dense":
         return False
+    if has_rack and not QUEUE_RACK:
+        return False
     return method == K.METHOD_EXACT and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0))
+
+
+QUEUE_RACK = False  # whether the event-queue kernel runs plants with a rack
 
 
 def _record_kernel_stats(use_queue: bool, qstats) -> None:
@@ -94,10 +100,51 @@ def validate_init(plant: Plant, init, valves=None, eps=None, source: str = "argu
     return x, d
 
 
+def pack_plant(plant: Plant, eps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plant as the kernels' packed arrays (:mod:`refsync.kernels.layout`): the per-case
+    table ``cases`` [N, CASE_COLS], the per-stage table ``stages`` [K + 1, STAGE_COLS] (one
+    row, the fixed (alpha, beta), without a rack) and the controller ``control`` [CTRL_COLS]."""
+    arr = plant.as_arrays()
+    cases = np.empty((plant.n_cases, LY.CASE_COLS))
+    for col, name in enumerate(LY.CASE_COLUMNS):
+        cases[:, col] = eps if name == "eps" else arr[name]
+    control = np.array([math.inf, -math.inf, 0.0])
+    rack = plant.compressor
+    if rack is None:
+        stages = np.array([[plant.alpha, plant.beta]], dtype=np.float64)
+    else:
+        s = np.arange(rack.stages + 1)
+        stages = np.column_stack([[rack.alpha(int(i)) for i in s],
+                                  [rack.beta(int(i)) for i in s]]).astype(np.float64)
+        control[LY.CTRL_P_ON] = rack.p_on
+        control[LY.CTRL_P_OFF] = rack.p_off
+        control[LY.CTRL_MIN_STEP] = rack.min_step_s
+    return np.ascontiguousarray(cases), np.ascontiguousarray(stages), control
+
+
+def _initial_stages(plant: Plant, stages, n: int) -> np.ndarray:
+    rack = plant.compressor
+    if rack is None:
+        if stages is not None:
+            v.fail("argument stages", stages, "None (the plant has no compressor rack)",
+                   "given for a plant without [compressor]")
+        return np.zeros(n, dtype=np.int64)
+    if stages is None:
+        return np.full(n, int(rack.start_stages), dtype=np.int64)
+    vals = np.atleast_1d(np.asarray(stages))
+    if vals.size not in (1, n):
+        v.fail("argument stages", list(vals.ravel()), f"one value or n={n} values",
+               f"of length {vals.size}")
+    out = np.array([v.as_int(x, "argument stages", 0, rack.stages) for x in vals.ravel()],
+                   dtype=np.int64)
+    return np.broadcast_to(out, (n,)).copy()
+
+
 def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec | None = None,
              n: int = 1, seed: int = 0, threads: int | None = None, sample_dt: float | None = None,
              t0: float = 0.0, record_events: bool = True, record_states: bool = True,
-             progress: bool | None = None, seed_offset: int = 0) -> SimulationResult:
+             progress: bool | None = None, seed_offset: int = 0,
+             stages=None) -> SimulationResult:
     """Simulate ``n`` trajectories of the plant on [t0, t_end] seconds.
 
     Parameters
@@ -114,6 +161,12 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     sample_dt : s, record the state every ``sample_dt`` seconds from t0 as well.
     record_events, record_states : keep the event table (and the state at each event).
     progress : show a progress bar (default: when stderr is a terminal).
+    stages : plants with a compressor rack only: stages running at t0, one value or one per
+        trajectory (default ``plant.compressor.start_stages``).
+
+    With a rack the event table gains the column ``stages`` (stages running after each
+    event) and stage changes are rows with ``case = 0`` (``valve`` 1: a start, 0: a stop);
+    the result's ``final_stages`` holds the stages running at t_end.
 
     Returns
     -------
@@ -135,43 +188,46 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     x0, d0 = validate_init(plant, init, valves, eps)
     if x0.shape[0] not in (1, n):
         v.fail("argument init", x0.shape[0], f"1 or n={n} rows", "a wrong number of rows")
-    arr = plant.as_arrays()
     N = plant.n_cases
-
-    T = np.ascontiguousarray(np.broadcast_to(x0[:, :N], (n, N)), dtype=np.float64).copy()
-    P = np.ascontiguousarray(np.broadcast_to(x0[:, N], (n,)), dtype=np.float64).copy()
-    valve = np.ascontiguousarray(np.broadcast_to(d0, (n, N))).astype(np.int8).copy()
-    init_x = np.column_stack([T, P])
-    init_v = valve.copy()
-    t = np.full(n, t0)
-    j = np.zeros(n, dtype=np.int64)
-    lev = np.zeros((n, N))
-    lam = np.zeros((n, N))
-    aux = np.zeros((n, N))
-    rng = seed_states(seed, n, seed_offset)
-    ksample = np.zeros(n, dtype=np.int64)
-    status = np.zeros(n, dtype=np.int64)
+    cases, stage_table, control = pack_plant(plant, eps)
+    has_rack = plant.compressor is not None
     clock = CLOCK_CODE[noise.clock]
     method = METHOD_CODE[noise.method]
+    if has_rack and method != K.METHOD_EXACT:
+        v.fail("method", noise.method, "exact (the sampled method does not model the "
+               "compressor rack)", "not supported with [compressor]")
+    start_stages = _initial_stages(plant, stages, n)
+
+    x = np.ascontiguousarray(np.broadcast_to(x0, (n, N + 1)), dtype=np.float64).copy()
+    valve = np.ascontiguousarray(np.broadcast_to(d0, (n, N))).astype(np.int8).copy()
+    init_x = x.copy()
+    init_v = valve.copy()
+    clock_state = np.zeros((n, LY.CLK_COLS))
+    clock_state[:, LY.CLK_T] = t0
+    clock_state[:, LY.CLK_TIMER] = math.inf  # no stage change has happened yet
+    counts = np.zeros((n, LY.CNT_COLS), dtype=np.int64)
+    counts[:, LY.CNT_STAGES] = start_stages
+    noise_state = np.zeros((n, LY.NOISE_ROWS, N))
+    rng = seed_states(seed, n, seed_offset)
     dt = float(noise.dt or 0.0)
-    K.init_levels(method, clock, eps, lev, aux, rng, T, valve, arr["T_l"], arr["T_u"])
-    use_queue = _use_queue_kernel(method, clock, eps)
+    sdt = float(sample_dt or 0.0)
+    times = np.array([t0, t_end, dt, sdt], dtype=np.float64)
+    options = np.array([method, clock, int(record_events), int(record_states)], dtype=np.int64)
+    K.init_levels(method, clock, cases, x, valve, noise_state, rng)
+    use_queue = _use_queue_kernel(method, clock, eps, has_rack)
     if use_queue:
-        k_group, k_values = Q.k_groups(arr["k"])
+        k_group, k_values = Q.k_groups(cases[:, LY.CASE_K])
     qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
 
-    # At least N + 1 slots, so that a simultaneous switching of every case fits in one call.
+    # At least N + 2 slots, so that a simultaneous switching of every case (and a stage
+    # change) fits in one call.
     per_event = 3 + (N + 1 if record_states else 0)
     ev_cap = min(EVENTS_PER_CALL, max(64, BUFFER_VALUES // (n * per_event)))
-    ev_cap = max(ev_cap, N + 1) if record_events else 0
+    ev_cap = max(ev_cap, N + 2) if record_events else 0
     nx = N + 1 if record_states else 0
-    ev_t = np.zeros((n, ev_cap))
-    ev_j = np.zeros((n, ev_cap), dtype=np.int64)
-    ev_case = np.zeros((n, ev_cap), dtype=np.int32)
-    ev_valve = np.zeros((n, ev_cap), dtype=np.int8)
-    ev_x = np.zeros((n, ev_cap if record_states else 0, nx))
+    ev_real = np.zeros((n, ev_cap, 1 + nx))
+    ev_int = np.zeros((n, ev_cap, LY.EVI_COLS), dtype=np.int64)
     ev_count = np.zeros(n, dtype=np.int64)
-    sdt = float(sample_dt or 0.0)
     n_samples = int(math.floor((t_end - t0) / sdt)) + 1 if sdt > 0 else 0
     s_cap = min(SAMPLES_PER_CALL, max(64, BUFFER_VALUES // (n * (2 * N + 1))), n_samples) \
         if sdt > 0 else 0
@@ -191,31 +247,28 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         from tqdm import tqdm
         bar = tqdm(total=n_chunks, desc="simulate", unit="chunk", leave=False, file=sys.stderr)
     kernel_seconds = 0.0
+    status = counts[:, LY.CNT_STATUS]
+    t = clock_state[:, LY.CLK_T]
     for c in range(1, n_chunks + 1):
         t_stop = t_end if c == n_chunks else t0 + (t_end - t0) * c / n_chunks
         while True:
             started = time.perf_counter()
             if use_queue:
-                Q.run_ensemble_queue(t_stop, t_end, t0, arr["a"], arr["b"], arr["k"], arr["g"],
-                                     arr["f"], arr["m"], arr["T_l"], arr["T_u"], eps, plant.alpha,
-                                     plant.beta, k_group, k_values, t, j, T, P, valve, lev, rng,
-                                     ksample, status, record_events, record_states, ev_t, ev_j,
-                                     ev_case, ev_valve, ev_x, ev_count, sdt, sm_x, sm_v, sm_count,
-                                     qstats)
+                Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
+                                     k_group, k_values, x, valve, clock_state, counts,
+                                     noise_state, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                                     sm_count, qstats)
             else:
-                K.run_ensemble(t_stop, t_end, t0, method, dt, arr["a"], arr["b"], arr["k"],
-                               arr["g"], arr["f"], arr["m"], arr["T_l"], arr["T_u"], eps,
-                               plant.alpha, plant.beta, clock, t, j, T, P, valve, lev, lam, aux,
-                               rng, ksample, status, record_events, record_states, ev_t, ev_j,
-                               ev_case, ev_valve, ev_x, ev_count, sdt, sm_x, sm_v, sm_count)
+                K.run_ensemble(t_stop, times, options, cases, stage_table, control, x, valve,
+                               clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count,
+                               sm_x, sm_v, sm_count)
             kernel_seconds += time.perf_counter() - started
             if record_events and ev_count.any():
                 rows = np.nonzero(ev_count)[0]
                 for r in rows:
                     cnt = ev_count[r]
-                    chunks.append((r, ev_t[r, :cnt].copy(), ev_j[r, :cnt].copy(),
-                                   ev_case[r, :cnt].copy(), ev_valve[r, :cnt].copy(),
-                                   ev_x[r, :cnt].copy() if record_states else None))
+                    chunks.append((r, ev_real[r, :cnt, LY.EV_T].copy(), ev_int[r, :cnt].copy(),
+                                   ev_real[r, :cnt, 1:].copy() if record_states else None))
                 ev_count[:] = 0
             if sdt > 0 and sm_count.any():
                 for r in np.nonzero(sm_count)[0]:
@@ -240,7 +293,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         raise SimulationError("the kernel stopped before t_end; this is a bug")
     _record_kernel_stats(use_queue, qstats)
 
-    events = _events_frame(chunks, N, record_states)
+    events = _events_frame(chunks, N, record_states, has_rack)
     samples = None
     if sdt > 0:
         samples = _samples_dataset(samples_x, samples_v, t0, sdt, n_samples)
@@ -252,11 +305,17 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         "init": x0.tolist() if x0.shape[0] == 1 else "per trajectory",
         "init_valves": d0.tolist() if d0.shape[0] == 1 else "per trajectory",
     }
+    if has_rack:
+        provenance["init_stages"] = (int(start_stages[0]) if (start_stages == start_stages[0]).all()
+                                     else "per trajectory")
     if samples is not None:
         samples.attrs.update({k: json_attr(v_) for k, v_ in provenance.items()})
     return SimulationResult(events=events, samples=samples, init=init_x, init_valves=init_v,
-                            final=np.column_stack([T, P]), final_valves=valve.copy(), n_jumps=j.copy(),
-                            provenance=provenance, kernel_seconds=kernel_seconds)
+                            final=x.copy(), final_valves=valve.copy(),
+                            n_jumps=counts[:, LY.CNT_J].copy(), provenance=provenance,
+                            kernel_seconds=kernel_seconds,
+                            final_stages=counts[:, LY.CNT_STAGES].copy() if has_rack else None,
+                            init_stages=start_stages.copy() if has_rack else None)
 
 
 def json_attr(x):
@@ -271,21 +330,28 @@ def _eps_repr(eps):
     return float(eps[0]) if np.all(eps == eps[0]) else eps.tolist()
 
 
-def _events_frame(chunks, N, record_states) -> pd.DataFrame:
-    cols = ["trajectory", "t", "j", "case", "valve"] + [f"T_{i}" for i in range(1, N + 1)] + ["P"]
+def _events_frame(chunks, N, record_states, has_rack=False) -> pd.DataFrame:
+    cols = ["trajectory", "t", "j", "case", "valve"] + (["stages"] if has_rack else []) \
+        + [f"T_{i}" for i in range(1, N + 1)] + ["P"]
     if not chunks:
         df = pd.DataFrame({c: pd.Series(dtype="float64") for c in cols})
-        return df.astype({"trajectory": "int64", "j": "int64", "case": "int32", "valve": "int8"})
+        types = {"trajectory": "int64", "j": "int64", "case": "int32", "valve": "int8"}
+        if has_rack:
+            types["stages"] = "int32"
+        return df.astype(types)
     traj = np.concatenate([np.full(len(c[1]), c[0], dtype=np.int64) for c in chunks])
+    ints = np.concatenate([c[2] for c in chunks])
     data = {
         "trajectory": traj,
         "t": np.concatenate([c[1] for c in chunks]),
-        "j": np.concatenate([c[2] for c in chunks]),
-        "case": np.concatenate([c[3] for c in chunks]).astype(np.int32) + 1,
-        "valve": np.concatenate([c[4] for c in chunks]).astype(np.int8),
+        "j": ints[:, LY.EVI_J].astype(np.int64),
+        "case": ints[:, LY.EVI_CASE].astype(np.int32) + 1,
+        "valve": ints[:, LY.EVI_VALVE].astype(np.int8),
     }
+    if has_rack:
+        data["stages"] = ints[:, LY.EVI_STAGES].astype(np.int32)
     if record_states:
-        x = np.concatenate([c[5] for c in chunks])
+        x = np.concatenate([c[3] for c in chunks])
         for i in range(N):
             data[f"T_{i + 1}"] = x[:, i]
         data["P"] = x[:, N]

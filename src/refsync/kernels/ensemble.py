@@ -5,18 +5,15 @@ Everything here works on plain arrays. One call advances every trajectory from i
 the state arrays to ``t_stop`` (or until its event or sample buffer is full), so the driver
 in :mod:`refsync.simulation` can run long horizons in chunks, show progress and bound memory.
 
-Per-trajectory state (row r of each array)::
+The plant, the run and the per-trajectory state come as a few packed arrays
+(:mod:`refsync.kernels.layout`): ``cases`` (per-case coefficients), ``stages`` and
+``control`` (the manifold per running-stage count and the rack's controller), ``times`` and
+``options``, and the state block (``x``, ``valve``, ``clock``, ``counts``, ``noise``,
+``rng``) with the event and sample buffers.
 
-    t[r], j[r]          hybrid time (seconds, jump count)
-    T[r, i], P[r]       temperatures (degrees C), suction pressure (bar)
-    valve[r, i]         delta_i in {0, 1}
-    lev[r, i]           distance clock: the switching offset U of the active facet;
-                        time/arclength clocks: the exponential target E of the active facet
-    lam[r, i]           integrated hazard so far on the active facet (time/arclength/sampled)
-    aux[r, i]           sampled method, distance clock: running maximum of u
-    rng[r, :]           xoshiro256** state
-    ksample[r]          index of the next sample time t0 + k * sample_dt
-    status[r]           0 running, 1 reached t_end, 2 buffer full, 3 Zeno
+The compressor rack (when ``stages`` has more than one row): the stage count changes alpha
+and beta; a stage change is an event of its own (:func:`refsync.kernels.rack.rack_next`),
+recorded with case -1. At one instant the rack changes first, then the valves.
 
 Simultaneous switchings: cases whose switching times agree to ``TIE_RTOL`` (relative, and
 at least ``TIE_ATOL`` seconds) switch at the same instant, one jump each, in increasing case
@@ -32,8 +29,15 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .flows import cross, open_critical, pressure, rate, temp
+from .flows import rate
+from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
+                     CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
+                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, EV_T, EVI_CASE, EVI_J, EVI_STAGES,
+                     EVI_VALVE, NOISE_AUX, NOISE_LAM, NOISE_LEV, OPT_CLOCK, OPT_METHOD,
+                     OPT_RECORD_EVENTS, OPT_RECORD_STATES, RACK_CASE, RUN_DT, RUN_SAMPLE_DT,
+                     RUN_T0, RUN_T_END, STAGE_ALPHA, STAGE_BETA)
 from .quadrature import WG, WGK, XGK
+from .rack import m_cross, m_open_critical, m_pressure, m_temp, mode_coeffs, rack_next
 from .rng import exponential, uniform01
 
 INF = math.inf
@@ -60,22 +64,44 @@ def _new_level(clock, method, eps, rng):
 
 
 @njit(cache=True)
-def _speed(s, Tr, Vr, a, b, k, g, f, Pinf, dP, alpha):
+def _case_temp(cs, q, T0, valve, A, B, alpha, s):
+    """Temperature of case q (coefficients in row q of ``cs``) s seconds into the mode."""
+    return m_temp(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
+                  cs[q, CASE_F], A, B, alpha, s)
+
+
+@njit(cache=True)
+def _case_cross(cs, q, T0, valve, A, B, alpha, L, direction, s_lo):
+    return m_cross(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
+                   cs[q, CASE_F], A, B, alpha, L, direction, s_lo)
+
+
+@njit(cache=True)
+def _case_rate(cs, q, T, valve, P):
+    return rate(T, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
+                cs[q, CASE_F], P)
+
+
+@njit(cache=True)
+def _speed(s, Tr, Vr, cs, A, B, alpha):
     """|dx/dt| at relative time s (arc length per second in (T_1, ..., T_N, P) space)."""
-    P = pressure(Pinf, dP, alpha, s)
-    acc = (-alpha * (P - Pinf)) ** 2
+    P = m_pressure(A, B, alpha, s)
+    if alpha == 0.0:
+        acc = A * A
+    else:
+        acc = (-alpha * (P - A)) ** 2
     for q in range(Tr.shape[0]):
-        Tq = temp(Tr[q], Vr[q], a[q], b[q], k[q], g[q], f[q], Pinf, dP, alpha, s)
-        acc += rate(Tq, Vr[q], a[q], b[q], k[q], g[q], f[q], P) ** 2
+        Tq = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, s)
+        acc += _case_rate(cs, q, Tq, Vr[q], P) ** 2
     return math.sqrt(acc)
 
 
 @njit(cache=True)
-def _intensity_rounding(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
+def _intensity_rounding(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """(h(u_i) d(clock)/ds, its rounding error). Near the forced point u = eps the gap eps - u
     is a difference of nearly equal numbers, so the integrand carries a relative error of about
     2.2e-16 (|T| + |thr| + eps) / gap: no quadrature can resolve it below that."""
-    Ti = temp(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha, s)
+    Ti = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s)
     u = direction * (Ti - thr)
     if u < -eps:
         return 0.0, 0.0
@@ -84,33 +110,31 @@ def _intensity_rounding(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
         return INF, INF
     w = 1.0 / gap
     if clock == CLOCK_ARCLENGTH:
-        w *= _speed(s, Tr, Vr, a, b, k, g, f, Pinf, dP, alpha)
+        w *= _speed(s, Tr, Vr, cs, A, B, alpha)
     return w, w * 2.2e-16 * (abs(Ti) + abs(thr) + eps) / gap
 
 
 @njit(cache=True)
-def _intensity(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
+def _intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """h(u_i(x(s))) times d(clock)/ds for case i, at relative time s."""
-    return _intensity_rounding(i, s, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf,
-                               dP, alpha)[0]
+    return _intensity_rounding(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)[0]
 
 
 @njit(cache=True)
-def _gk15(i, lo, hi, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
+def _gk15(i, lo, hi, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """(integral, error estimate, rounding floor) of the intensity on [lo, hi], Kronrod 15."""
     c = 0.5 * (lo + hi)
     hw = 0.5 * (hi - lo)
-    fc, rc = _intensity_rounding(i, c, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf,
-                                 dP, alpha)
+    fc, rc = _intensity_rounding(i, c, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
     rk = fc * WGK[7]
     rg = fc * WG[3]
     rr = rc * WGK[7]
     for q in range(7):
         x = hw * XGK[q]
-        f1, r1 = _intensity_rounding(i, c - x, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
-                                     Pinf, dP, alpha)
-        f2, r2 = _intensity_rounding(i, c + x, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
-                                     Pinf, dP, alpha)
+        f1, r1 = _intensity_rounding(i, c - x, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+                                     alpha)
+        f2, r2 = _intensity_rounding(i, c + x, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+                                     alpha)
         rk += WGK[q] * (f1 + f2)
         rr += WGK[q] * (r1 + r2)
         if q % 2 == 1:
@@ -119,8 +143,7 @@ def _gk15(i, lo, hi, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP
 
 
 @njit(cache=True)
-def integrate_intensity(i, lo, hi, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
-                        Pinf, dP, alpha):
+def integrate_intensity(i, lo, hi, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """int_lo^hi h(u_i) d(clock), adaptive GK15 to about 1e-13 relative."""
     if not hi > lo:
         return 0.0
@@ -134,8 +157,7 @@ def integrate_intensity(i, lo, hi, clock, Tr, Vr, a, b, k, g, f, thr, direction,
         n -= 1
         x0 = stack_lo[n]
         x1 = stack_hi[n]
-        val, err, floor = _gk15(i, x0, x1, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
-                                Pinf, dP, alpha)
+        val, err, floor = _gk15(i, x0, x1, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
         # Accept at the requested accuracy, or once the error estimate is at the integrand's
         # own rounding level (refining further only chases rounding noise near u = eps).
         if (err <= 1e-14 + 1e-13 * abs(val) or err <= 50.0 * floor or n >= 198
@@ -152,53 +174,50 @@ def integrate_intensity(i, lo, hi, clock, Tr, Vr, a, b, k, g, f, thr, direction,
 
 
 @njit(cache=True)
-def _clock_window(i, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha):
+def _clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """Relative window [s_in, s_out] of the current mode during which case i's trajectory lies
     in the eps-neighbourhood of its active facet, and whether it ends by the forced switch
     (u = eps) rather than by leaving the neighbourhood. s_in = inf if it never enters."""
     L_in = thr - direction * eps
     L_force = thr + direction * eps
-    s_in = cross(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha, L_in, direction, 0.0)
+    s_in = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, direction, 0.0)
     if s_in == INF:
         return INF, INF, False
-    s_force = cross(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha, L_force,
-                    direction, s_in)
+    s_force = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_force, direction, s_in)
     s_exit = INF
     if Vr[i]:
         # Only the open flow can turn back (it has at most one critical point).
-        s_star = open_critical(Tr[i], k[i], g[i], f[i], Pinf, dP, alpha)
-        T_in = temp(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha, s_in)
-        P_in = pressure(Pinf, dP, alpha, s_in)
-        u_rate = direction * rate(T_in, Vr[i], a[i], b[i], k[i], g[i], f[i], P_in)
+        s_star = m_open_critical(Tr[i], cs[i, CASE_K], cs[i, CASE_G], cs[i, CASE_F], A, B,
+                                 alpha)
+        T_in = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s_in)
+        P_in = m_pressure(A, B, alpha, s_in)
+        u_rate = direction * _case_rate(cs, i, T_in, Vr[i], P_in)
         if s_star > s_in and u_rate >= 0.0:
-            s_exit = cross(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha, L_in,
-                           -direction, s_star)
+            s_exit = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, -direction, s_star)
         elif u_rate < 0.0:
-            s_exit = cross(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha, L_in,
-                           -direction, s_in)
+            s_exit = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, -direction, s_in)
     if s_exit < s_force:
         return s_in, s_exit, False
     return s_in, s_force, True
 
 
 @njit(cache=True)
-def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps,
-                     Pinf, dP, alpha):
+def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """Relative time at which lam_i + int h d(clock) reaches E_i in this mode (inf if not),
     with the window (s_in, s_out) of the neighbourhood."""
-    s_in, s_out, forced = _clock_window(i, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha)
+    s_in, s_out, forced = _clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
     if s_in == INF:
         return INF, s_in, s_out, INF
     need = E_i - lam_i
     if need <= 0.0:
         return s_in, s_in, s_out, INF
     if not forced:
-        total = integrate_intensity(i, s_in, s_out, clock, Tr, Vr, a, b, k, g, f, thr, direction,
-                                    eps, Pinf, dP, alpha)
+        total = integrate_intensity(i, s_in, s_out, clock, Tr, Vr, cs, thr, direction, eps,
+                                    A, B, alpha)
         if total < need:
             # The trajectory may re-enter the neighbourhood later in this mode: stop there.
-            s_re = cross(Tr[i], Vr[i], a[i], b[i], k[i], g[i], f[i], Pinf, dP, alpha,
-                         thr - direction * eps, direction, s_out)
+            s_re = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps,
+                               direction, s_out)
             return INF, s_in, s_out, s_re
     # Root of F(s) = int_{s_in}^s w - need on [s_in, s_out); F increases, F(s_out) > 0
     # (infinite at a forced end). Safeguarded Newton, F' = w, F evaluated from the last point
@@ -208,9 +227,9 @@ def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, a, b, k, g, f, thr, direction
     hi = s_out
     x = lo
     for _ in range(200):
-        w = _intensity(i, x, clock, Tr, Vr, a, b, k, g, f, thr, direction, eps, Pinf, dP, alpha)
-        F_x = F_lo + integrate_intensity(i, lo, x, clock, Tr, Vr, a, b, k, g, f, thr,
-                                         direction, eps, Pinf, dP, alpha) if x > lo else F_lo
+        w = _intensity(i, x, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+        F_x = F_lo + integrate_intensity(i, lo, x, clock, Tr, Vr, cs, thr, direction, eps,
+                                         A, B, alpha) if x > lo else F_lo
         if abs(F_x) <= 1e-13 * (1.0 + need):
             return x, s_in, s_out, INF
         if F_x < 0.0:
@@ -228,26 +247,28 @@ def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, a, b, k, g, f, thr, direction
 
 
 @njit(cache=True)
-def record_event(r, t_ev, j_ev, q, valve_q, X, P_ev, record_states, ev_t, ev_j, ev_case,
-                 ev_valve, ev_x, ev_count):
-    """Append one switching (time, jump, 0-based case, new valve, state X[0..N-1], P) to
-    trajectory r's event buffer (the caller checked there is room)."""
+def record_event(r, t_ev, j_ev, q, valve_q, stages, X, P_ev, record_states, ev_real, ev_int,
+                 ev_count):
+    """Append one event (time, jump, 0-based case or -1 for a stage change, new valve or
+    start/stop, stages running after it, state X[0..N-1] and P) to trajectory r's buffers
+    (the caller checked there is room)."""
     c = ev_count[r]
-    ev_t[r, c] = t_ev
-    ev_j[r, c] = j_ev
-    ev_case[r, c] = q
-    ev_valve[r, c] = valve_q
+    ev_real[r, c, EV_T] = t_ev
+    ev_int[r, c, EVI_J] = j_ev
+    ev_int[r, c, EVI_CASE] = q
+    ev_int[r, c, EVI_VALVE] = valve_q
+    ev_int[r, c, EVI_STAGES] = stages
     if record_states:
         N = X.shape[0]
         for p in range(N):
-            ev_x[r, c, p] = X[p]
-        ev_x[r, c, N] = P_ev
+            ev_real[r, c, 1 + p] = X[p]
+        ev_real[r, c, 1 + N] = P_ev
     ev_count[r] = c + 1
 
 
 @njit(cache=True)
-def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, Pinf, dP, alpha, a, b, k, g, f,
-                    t0, sample_dt, ksample, sm_x, sm_v, sm_count):
+def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, A, B, alpha, cs, t0, sample_dt,
+                    counts, sm_x, sm_v, sm_count):
     """Write the samples with t_from <= t0 + k dt < t_to (<= t_to if inclusive). Returns False
     (and writes nothing more) if the sample buffer fills."""
     if sample_dt <= 0.0:
@@ -255,7 +276,7 @@ def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, Pinf, dP, alpha, a, b, k
     N = Tr.shape[0]
     cap = sm_x.shape[1]
     while True:
-        tau = t0 + ksample[r] * sample_dt
+        tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
         if tau > t_to or (tau == t_to and not inclusive):
             return True
         if sm_count[r] >= cap:
@@ -263,67 +284,87 @@ def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, Pinf, dP, alpha, a, b, k
         s = tau - t_from
         c = sm_count[r]
         for q in range(N):
-            sm_x[r, c, q] = temp(Tr[q], Vr[q], a[q], b[q], k[q], g[q], f[q], Pinf, dP, alpha, s)
+            sm_x[r, c, q] = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, s)
             sm_v[r, c, q] = Vr[q]
-        sm_x[r, c, N] = pressure(Pinf, dP, alpha, s)
+        sm_x[r, c, N] = m_pressure(A, B, alpha, s)
         sm_count[r] = c + 1
-        ksample[r] += 1
+        counts[r, CNT_KSAMPLE] += 1
 
 
 @njit(cache=True)
-def _samples_before(r, t_to, t0, sample_dt, ksample):
+def samples_before(r, t_to, t0, sample_dt, counts):
     """Number of sample times before t_to still to be written."""
     if sample_dt <= 0.0:
         return 0
     n_end = math.floor((t_to - t0) / sample_dt) + 1
-    return max(0, n_end - ksample[r])
+    return max(0, n_end - counts[r, CNT_KSAMPLE])
 
 
 @njit(cache=True)
-def run_one_exact(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, clock,
-                  t, j, T, P, valve, lev, lam, rng, ksample, status,
-                  record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x, ev_count,
-                  sample_dt, sm_x, sm_v, sm_count):
-    N = T.shape[1]
-    Tr = T[r]
+def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
+                  counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
+    """Advance trajectory r to t_stop with the exact method (arrays: module docstring)."""
+    t0 = times[RUN_T0]
+    t_end = times[RUN_T_END]
+    sample_dt = times[RUN_SAMPLE_DT]
+    clock = options[OPT_CLOCK]
+    record_events = options[OPT_RECORD_EVENTS] != 0
+    record_states = options[OPT_RECORD_STATES] != 0
+    K = stages.shape[0] - 1
+    has_rack = K >= 1
+    p_on = control[CTRL_P_ON]
+    p_off = control[CTRL_P_OFF]
+    min_step = control[CTRL_MIN_STEP]
+    N = valve.shape[1]
+    xr = x[r]
+    Tr = xr[:N]
     Vr = valve[r]
+    lev = noise[r, NOISE_LEV]
+    lam = noise[r, NOISE_LAM]
     cand = np.empty(N)
     win_in = np.empty(N)
     win_out = np.empty(N)
-    ev_cap = ev_t.shape[1]
+    ev_cap = ev_real.shape[1]
+    per_instant = N + 1 if has_rack else N
     zero_steps = 0
     msum = 0.0
     for q in range(N):
         if Vr[q]:
-            msum += m[q]
-    while t[r] < t_stop:
-        if record_events and ev_count[r] + N > ev_cap:
-            status[r] = BUFFER_FULL
+            msum += cs[q, CASE_M]
+    while clock_state[r, CLK_T] < t_stop:
+        if record_events and ev_count[r] + per_instant > ev_cap:
+            counts[r, CNT_STATUS] = BUFFER_FULL
             return
-        Pinf = (beta + msum) / alpha
-        dP = P[r] - Pinf
+        st = counts[r, CNT_STAGES]
+        alpha = stages[st, STAGE_ALPHA]
+        A, B = mode_coeffs(xr[N], alpha, stages[st, STAGE_BETA] + msum)
         s_min = INF
         s_brk = INF  # earliest re-entry into a neighbourhood (a stop without switching)
         for q in range(N):
             direction = -1.0 if Vr[q] else 1.0
-            thr = Tl[q] if Vr[q] else Tu[q]
-            if eps[q] == 0.0 or clock == CLOCK_DISTANCE:
-                L = thr + direction * lev[r, q] if eps[q] > 0.0 else thr
-                cand[q] = cross(Tr[q], Vr[q], a[q], b[q], k[q], g[q], f[q], Pinf, dP, alpha, L,
-                                direction, 0.0)
+            thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
+            eq = cs[q, CASE_EPS]
+            if eq == 0.0 or clock == CLOCK_DISTANCE:
+                L = thr + direction * lev[q] if eq > 0.0 else thr
+                cand[q] = _case_cross(cs, q, Tr[q], Vr[q], A, B, alpha, L, direction, 0.0)
                 win_in[q] = INF
             else:
                 cand[q], win_in[q], win_out[q], s_re = _clock_candidate(
-                    q, lam[r, q], lev[r, q], clock, Tr, Vr, a, b, k, g, f, thr, direction,
-                    eps[q], Pinf, dP, alpha)
+                    q, lam[q], lev[q], clock, Tr, Vr, cs, thr, direction, eq, A, B, alpha)
                 if s_re < s_brk:
                     s_brk = s_re
             if cand[q] < s_min:
                 s_min = cand[q]
-        t_now = t[r]
-        step = s_min
+        s_rack = INF
+        rack_dir = 0
+        if has_rack:
+            s_rack, rack_dir = rack_next(st, K, clock_state[r, CLK_TIMER], A, B, alpha, p_on,
+                                         p_off, min_step)
+        t_now = clock_state[r, CLK_T]
+        s_event = min(s_min, s_rack)
+        step = s_event
         switching = True
-        if s_brk < s_min:
+        if s_brk < s_event:
             step = s_brk
             switching = False
         if t_now + step > t_stop:
@@ -332,80 +373,104 @@ def run_one_exact(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
         if sample_dt > 0.0:
             # Stop short of the step if the samples it spans do not fit.
             room = sm_x.shape[1] - sm_count[r]
-            if _samples_before(r, t_now + step, t0, sample_dt, ksample) > room:
-                step = t0 + (ksample[r] + room) * sample_dt - t_now
+            if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
+                step = t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now
                 switching = False
-                status[r] = BUFFER_FULL
+                counts[r, CNT_STATUS] = BUFFER_FULL
         inclusive = (not switching) and t_now + step >= t_end
-        if not _record_samples(r, t_now, t_now + step, inclusive, Tr, Vr, Pinf, dP, alpha,
-                               a, b, k, g, f, t0, sample_dt, ksample, sm_x, sm_v, sm_count):
-            status[r] = BUFFER_FULL
+        if not _record_samples(r, t_now, t_now + step, inclusive, Tr, Vr, A, B, alpha, cs, t0,
+                               sample_dt, counts, sm_x, sm_v, sm_count):
+            counts[r, CNT_STATUS] = BUFFER_FULL
         # Accumulate the integrated hazard over the part of each window this step covers.
         if clock != CLOCK_DISTANCE:
             for q in range(N):
-                if eps[q] > 0.0 and win_in[q] < step:
+                if cs[q, CASE_EPS] > 0.0 and win_in[q] < step:
                     direction = -1.0 if Vr[q] else 1.0
-                    thr = Tl[q] if Vr[q] else Tu[q]
-                    lam[r, q] += integrate_intensity(q, win_in[q], min(win_out[q], step), clock,
-                                                     Tr, Vr, a, b, k, g, f, thr, direction,
-                                                     eps[q], Pinf, dP, alpha)
+                    thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
+                    lam[q] += integrate_intensity(q, win_in[q], min(win_out[q], step), clock,
+                                                  Tr, Vr, cs, thr, direction, cs[q, CASE_EPS],
+                                                  A, B, alpha)
         # Advance the continuous state in closed form.
         for q in range(N):
-            Tr[q] = temp(Tr[q], Vr[q], a[q], b[q], k[q], g[q], f[q], Pinf, dP, alpha, step)
-        P[r] = pressure(Pinf, dP, alpha, step)
+            Tr[q] = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, step)
+        xr[N] = m_pressure(A, B, alpha, step)
+        if has_rack:
+            clock_state[r, CLK_TIMER] += step
         if switching:
-            t[r] = t_now + step
+            clock_state[r, CLK_T] = t_now + step
         else:
-            t[r] = t_stop if step == t_stop - t_now else t_now + step
-            if status[r] == BUFFER_FULL:
+            clock_state[r, CLK_T] = t_stop if step == t_stop - t_now else t_now + step
+            if counts[r, CNT_STATUS] == BUFFER_FULL:
                 return
             continue
         if step == 0.0:
             zero_steps += 1
             if zero_steps > MAX_ZERO_STEPS_PER_CASE * N + 4:
-                status[r] = ZENO
+                counts[r, CNT_STATUS] = ZENO
                 return
         else:
             zero_steps = 0
-        tol = max(TIE_ATOL, TIE_RTOL * s_min)
+        tol = max(TIE_ATOL, TIE_RTOL * s_event)
+        t_ev = clock_state[r, CLK_T]
+        if has_rack and s_rack - s_event <= tol:
+            # The rack first: a stage change leaves x as it is and restarts the timer.
+            counts[r, CNT_STAGES] += rack_dir
+            clock_state[r, CLK_TIMER] = 0.0
+            counts[r, CNT_J] += 1
+            if record_events:
+                record_event(r, t_ev, counts[r, CNT_J], RACK_CASE, 1 if rack_dir > 0 else 0,
+                             counts[r, CNT_STAGES], Tr, xr[N], record_states, ev_real, ev_int,
+                             ev_count)
         for q in range(N):
-            if cand[q] - s_min <= tol:
+            if cand[q] - s_event <= tol:
                 Vr[q] = 1 - Vr[q]
-                msum += m[q] if Vr[q] else -m[q]
-                j[r] += 1
-                lam[r, q] = 0.0
-                lev[r, q] = _new_level(clock, METHOD_EXACT, eps[q], rng[r])
+                msum += cs[q, CASE_M] if Vr[q] else -cs[q, CASE_M]
+                counts[r, CNT_J] += 1
+                lam[q] = 0.0
+                lev[q] = _new_level(clock, METHOD_EXACT, cs[q, CASE_EPS], rng[r])
                 if record_events:
-                    record_event(r, t[r], j[r], q, Vr[q], Tr, P[r], record_states, ev_t, ev_j,
-                                 ev_case, ev_valve, ev_x, ev_count)
+                    record_event(r, t_ev, counts[r, CNT_J], q, Vr[q], counts[r, CNT_STAGES], Tr,
+                                 xr[N], record_states, ev_real, ev_int, ev_count)
         if msum < 0.0:  # rounding of the running sum when all valves close
             msum = 0.0
-    if t[r] >= t_end:
-        status[r] = FINISHED
+    if clock_state[r, CLK_T] >= t_end:
+        counts[r, CNT_STATUS] = FINISHED
 
 
 @njit(cache=True)
-def run_one_sampled(r, t_stop, t_end, t0, dt, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, clock,
-                    t, j, T, P, valve, lev, lam, aux, rng, ksample, status,
-                    record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x, ev_count,
-                    sample_dt, sm_x, sm_v, sm_count):
+def run_one_sampled(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
+                    counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
     """The paper's sampled implementation: the exact flow is sampled every dt seconds, the
     intensity is integrated sample by sample (right-point rule) and a valve switches at the
-    first sample where the integral exceeds its exponential target."""
-    N = T.shape[1]
-    Tr = T[r]
+    first sample where the integral exceeds its exponential target. Plants without a rack
+    only (the driver rejects a rack)."""
+    t0 = times[RUN_T0]
+    t_end = times[RUN_T_END]
+    dt = times[RUN_DT]
+    sample_dt = times[RUN_SAMPLE_DT]
+    clock = options[OPT_CLOCK]
+    record_events = options[OPT_RECORD_EVENTS] != 0
+    record_states = options[OPT_RECORD_STATES] != 0
+    alpha = stages[0, STAGE_ALPHA]
+    beta = stages[0, STAGE_BETA]
+    N = valve.shape[1]
+    xr = x[r]
+    Tr = xr[:N]
     Vr = valve[r]
+    lev = noise[r, NOISE_LEV]
+    lam = noise[r, NOISE_LAM]
+    aux = noise[r, NOISE_AUX]
     Tprev = np.empty(N)
-    ev_cap = ev_t.shape[1]
+    ev_cap = ev_real.shape[1]
     msum = 0.0
     for q in range(N):
         if Vr[q]:
-            msum += m[q]
-    while t[r] < t_stop:
+            msum += cs[q, CASE_M]
+    while clock_state[r, CLK_T] < t_stop:
         if record_events and ev_count[r] + N > ev_cap:
-            status[r] = BUFFER_FULL
+            counts[r, CNT_STATUS] = BUFFER_FULL
             return
-        t_now = t[r]
+        t_now = clock_state[r, CLK_T]
         # Steps lie on the grid t0 + n dt so that chunked runs match unchunked ones. A t_now on
         # the grid is t0 + n dt rounded, off by up to ulp(t) / 2, which is more than 1e-9 dt
         # far from t0 (1e-10 s at 1e6 s): snap within that too, and never step by 0.
@@ -416,35 +481,34 @@ def run_one_sampled(r, t_stop, t_end, t0, dt, a, b, k, g, f, m, Tl, Tu, eps, alp
             n_next += 1
             t_next = t0 + n_next * dt
         step = min(t_next, t_stop) - t_now
-        Pinf = (beta + msum) / alpha
-        dP = P[r] - Pinf
+        A, B = mode_coeffs(xr[N], alpha, beta + msum)
         if sample_dt > 0.0:
             room = sm_x.shape[1] - sm_count[r]
-            if _samples_before(r, t_now + step, t0, sample_dt, ksample) > room:
-                status[r] = BUFFER_FULL
+            if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
+                counts[r, CNT_STATUS] = BUFFER_FULL
                 return
         inclusive = t_now + step >= t_end
-        _record_samples(r, t_now, t_now + step, inclusive, Tr, Vr, Pinf, dP, alpha,
-                        a, b, k, g, f, t0, sample_dt, ksample, sm_x, sm_v, sm_count)
-        P_old = P[r]
+        _record_samples(r, t_now, t_now + step, inclusive, Tr, Vr, A, B, alpha, cs, t0,
+                        sample_dt, counts, sm_x, sm_v, sm_count)
+        P_old = xr[N]
         for q in range(N):
             Tprev[q] = Tr[q]
-            Tr[q] = temp(Tr[q], Vr[q], a[q], b[q], k[q], g[q], f[q], Pinf, dP, alpha, step)
-        P[r] = pressure(Pinf, dP, alpha, step)
-        t[r] = t_now + step
-        if t[r] < t_next and t[r] < t_end:
+            Tr[q] = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, step)
+        xr[N] = m_pressure(A, B, alpha, step)
+        clock_state[r, CLK_T] = t_now + step
+        if clock_state[r, CLK_T] < t_next and clock_state[r, CLK_T] < t_end:
             continue  # a chunk boundary inside a step: no sample point here
         dist = 0.0
         if clock == CLOCK_ARCLENGTH:
-            dist = (P[r] - P_old) ** 2
+            dist = (xr[N] - P_old) ** 2
             for q in range(N):
                 dist += (Tr[q] - Tprev[q]) ** 2
             dist = math.sqrt(dist)
         for q in range(N):
             direction = -1.0 if Vr[q] else 1.0
-            thr = Tl[q] if Vr[q] else Tu[q]
+            thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
             u = direction * (Tr[q] - thr)
-            e = eps[q]
+            e = cs[q, CASE_EPS]
             fire = False
             if e == 0.0:
                 fire = u >= 0.0
@@ -453,66 +517,62 @@ def run_one_sampled(r, t_stop, t_end, t0, dt, a, b, k, g, f, m, Tl, Tu, eps, alp
             elif u >= -e:
                 h = 1.0 / (e - u)
                 if clock == CLOCK_TIME:
-                    lam[r, q] += h * step
+                    lam[q] += h * step
                 elif clock == CLOCK_ARCLENGTH:
-                    lam[r, q] += h * dist
+                    lam[q] += h * dist
                 else:
-                    if u > aux[r, q]:
-                        lam[r, q] += h * (u - max(aux[r, q], -e))
-                        aux[r, q] = u
-                fire = lam[r, q] >= lev[r, q]
+                    if u > aux[q]:
+                        lam[q] += h * (u - max(aux[q], -e))
+                        aux[q] = u
+                fire = lam[q] >= lev[q]
             if fire:
                 Vr[q] = 1 - Vr[q]
-                msum += m[q] if Vr[q] else -m[q]
-                j[r] += 1
-                lam[r, q] = 0.0
-                aux[r, q] = -INF
-                lev[r, q] = _new_level(clock, METHOD_SAMPLED, e, rng[r])
+                msum += cs[q, CASE_M] if Vr[q] else -cs[q, CASE_M]
+                counts[r, CNT_J] += 1
+                lam[q] = 0.0
+                aux[q] = -INF
+                lev[q] = _new_level(clock, METHOD_SAMPLED, e, rng[r])
                 if record_events:
-                    record_event(r, t[r], j[r], q, Vr[q], Tr, P[r], record_states, ev_t, ev_j,
-                                 ev_case, ev_valve, ev_x, ev_count)
+                    record_event(r, clock_state[r, CLK_T], counts[r, CNT_J], q, Vr[q], 0, Tr,
+                                 xr[N], record_states, ev_real, ev_int, ev_count)
         if msum < 0.0:
             msum = 0.0
-    if t[r] >= t_end:
-        status[r] = FINISHED
+    if clock_state[r, CLK_T] >= t_end:
+        counts[r, CNT_STATUS] = FINISHED
 
 
 @njit(cache=True, parallel=True)
-def run_ensemble(t_stop, t_end, t0, method, dt, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, clock,
-                 t, j, T, P, valve, lev, lam, aux, rng, ksample, status,
-                 record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x, ev_count,
-                 sample_dt, sm_x, sm_v, sm_count):
-    """Advance every running trajectory to t_stop (see the module docstring for the arrays)."""
-    n = T.shape[0]
+def run_ensemble(t_stop, times, options, cs, stages, control, x, valve, clock_state, counts,
+                 noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
+    """Advance every running trajectory to t_stop (arrays: :mod:`refsync.kernels.layout`)."""
+    n = x.shape[0]
     for r in prange(n):
-        if status[r] == FINISHED or status[r] == ZENO:
+        if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
             continue
-        status[r] = RUNNING
-        if method == METHOD_EXACT:
-            run_one_exact(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, clock,
-                          t, j, T, P, valve, lev, lam, rng, ksample, status,
-                          record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x,
-                          ev_count, sample_dt, sm_x, sm_v, sm_count)
+        counts[r, CNT_STATUS] = RUNNING
+        if options[OPT_METHOD] == METHOD_EXACT:
+            run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
+                          counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count)
         else:
-            run_one_sampled(r, t_stop, t_end, t0, dt, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta,
-                            clock, t, j, T, P, valve, lev, lam, aux, rng, ksample, status,
-                            record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x,
-                            ev_count, sample_dt, sm_x, sm_v, sm_count)
+            run_one_sampled(r, t_stop, times, options, cs, stages, control, x, valve,
+                            clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x,
+                            sm_v, sm_count)
 
 
 @njit(cache=True)
-def init_levels(method, clock, eps, lev, aux, rng, T, valve, Tl, Tu):
+def init_levels(method, clock, cs, x, valve, noise, rng):
     """Draw the noise of each trajectory's initially active facets, in case order. A start
     inside a neighbourhood (u0 > -eps) has survived to u0: the integral of h starts there, so
     the distance clock's offset is uniform on [u0, eps] (one draw either way)."""
-    n, N = lev.shape
+    n, N = valve.shape
     for r in range(n):
         for q in range(N):
             direction = -1.0 if valve[r, q] else 1.0
-            thr = Tl[q] if valve[r, q] else Tu[q]
-            lo = max(direction * (T[r, q] - thr), -eps[q])
+            thr = cs[q, CASE_TL] if valve[r, q] else cs[q, CASE_TU]
+            eq = cs[q, CASE_EPS]
+            lo = max(direction * (x[r, q] - thr), -eq)
             if clock == CLOCK_DISTANCE and method == METHOD_EXACT:
-                lev[r, q] = lo + (eps[q] - lo) * uniform01(rng[r])
+                noise[r, NOISE_LEV, q] = lo + (eq - lo) * uniform01(rng[r])
             else:
-                lev[r, q] = exponential(rng[r])
-            aux[r, q] = lo if eps[q] > 0.0 else -INF
+                noise[r, NOISE_LEV, q] = exponential(rng[r])
+            noise[r, NOISE_AUX, q] = lo if eq > 0.0 else -INF

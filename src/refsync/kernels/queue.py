@@ -47,7 +47,11 @@ from numba import njit, prange
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
-                       _samples_before, record_event)
+                       record_event, samples_before)
+from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
+                     CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STATUS, NOISE_LEV,
+                     OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
+                     STAGE_ALPHA, STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
 from .heap import heap_pop, heap_push, heapify
@@ -124,21 +128,39 @@ def _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Ynow, group, Pc, a, 
 
 
 @njit(cache=True)
-def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, group, kg,
-                  t, j, T, P, valve, lev, rng, ksample, status,
-                  record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x, ev_count,
-                  sample_dt, sm_x, sm_v, sm_count, qstats):
-    """Advance trajectory r to t_stop (arrays as in :func:`refsync.kernels.ensemble.run_ensemble`;
-    ``group[q]`` indexes the distinct open-valve rates ``kg``). ``qstats[r]`` accumulates
-    counters (see ``QSTATS``)."""
-    N = T.shape[1]
+def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
+                  clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                  sm_count, qstats):
+    """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``group[q]``
+    indexes the distinct open-valve rates ``kg``). ``qstats[r]`` accumulates counters (see
+    ``QSTATS``)."""
+    t0 = times[RUN_T0]
+    t_end = times[RUN_T_END]
+    sample_dt = times[RUN_SAMPLE_DT]
+    record_events = options[OPT_RECORD_EVENTS] != 0
+    record_states = options[OPT_RECORD_STATES] != 0
+    # Contiguous per-case columns for the inner loops (O(N) once per call).
+    a = np.ascontiguousarray(cs[:, CASE_A])
+    b = np.ascontiguousarray(cs[:, CASE_B])
+    k = np.ascontiguousarray(cs[:, CASE_K])
+    g = np.ascontiguousarray(cs[:, CASE_G])
+    f = np.ascontiguousarray(cs[:, CASE_F])
+    m = np.ascontiguousarray(cs[:, CASE_M])
+    Tl = np.ascontiguousarray(cs[:, CASE_TL])
+    Tu = np.ascontiguousarray(cs[:, CASE_TU])
+    eps = np.ascontiguousarray(cs[:, CASE_EPS])
+    alpha = stages[0, STAGE_ALPHA]
+    beta = stages[0, STAGE_BETA]
+    lev = noise[r, NOISE_LEV]
+    N = valve.shape[1]
     G = kg.shape[0]
-    Tr = T[r]
+    xr = x[r]
+    Tr = xr[:N]
     Vr = valve[r]
-    ev_cap = ev_t.shape[1]
-    t_now = t[r]
+    ev_cap = ev_real.shape[1]
+    t_now = clock_state[r, CLK_T]
     tc = 0.0                   # compensation: the clock is t_now + tc
-    Pn = P[r]
+    Pn = xr[N]
 
     Lv = np.empty(N)           # level of the active facet, degrees C
     tref = np.empty(N)         # time of the stored state, s (and cref: its compensation)
@@ -186,7 +208,7 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
     nc = 0
     no = 0
     for q in range(N):
-        Lv[q] = _level(q, Vr[q], Tl, Tu, eps, lev[r, q])
+        Lv[q] = _level(q, Vr[q], Tl, Tu, eps, lev[q])
         tref[q] = t_now
         Tref[q] = Tr[q]
         if Vr[q]:
@@ -303,10 +325,10 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                 continue
         if sample_dt > 0.0:
             room = sm_x.shape[1] - sm_count[r]
-            if _samples_before(r, t_now + step, t0, sample_dt, ksample) > room:
-                step = t0 + (ksample[r] + room) * sample_dt - t_now
+            if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
+                step = t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now
                 switching = False
-                status[r] = BUFFER_FULL
+                counts[r, CNT_STATUS] = BUFFER_FULL
 
         ncand = 0
         if switching:
@@ -353,7 +375,7 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                 nc = heap_push(ck, ci, nc, holdk[p], hold[p])
             full = record_events and ev_count[r] + ncand > ev_cap
             if step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
-                status[r] = ZENO
+                counts[r, CNT_STATUS] = ZENO
                 full = True
             if full:
                 # Stop before this instant; put the candidates back.
@@ -364,18 +386,18 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                 for p in range(nref):
                     no = heap_push(okk, oi, no, lbv[refl[p]], refl[p])
                 nref = 0
-                if status[r] != ZENO:
-                    status[r] = BUFFER_FULL
+                if counts[r, CNT_STATUS] != ZENO:
+                    counts[r, CNT_STATUS] = BUFFER_FULL
                 break
 
         if sample_dt > 0.0:
             inclusive = (not switching) and t_now + step >= t_end
             while True:
-                tau = t0 + ksample[r] * sample_dt
+                tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
                 if tau > t_now + step or (tau == t_now + step and not inclusive):
                     break
                 if sm_count[r] >= sm_x.shape[1]:
-                    status[r] = BUFFER_FULL
+                    counts[r, CNT_STATUS] = BUFFER_FULL
                     break
                 s = tau - t_now
                 for p in range(nact):
@@ -388,7 +410,7 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                     sm_v[r, c, q] = Vr[q]
                 sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
                 sm_count[r] = c + 1
-                ksample[r] += 1
+                counts[r, CNT_KSAMPLE] += 1
 
         # Advance the pressure and the accumulators over the step.
         if step > 0.0:
@@ -404,7 +426,7 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
             t_new = t_stop if step == t_stop - t_now else t_now + step
             tc += step - (t_new - t_now)  # exact: t_new and t_now are close
             t_now = t_new
-            if status[r] == BUFFER_FULL:
+            if counts[r, CNT_STATUS] == BUFFER_FULL:
                 break
             continue
         if step == 0.0:
@@ -434,9 +456,9 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
             gq = group[q]
             Vr[q] = 1 - Vr[q]
             msum += m[q] if Vr[q] else -m[q]
-            j[r] += 1
+            counts[r, CNT_J] += 1
             U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, eps[q], rng[r])
-            lev[r, q] = U
+            lev[q] = U
             Lv[q] = _level(q, Vr[q], Tl, Tu, eps, U)
             tref[q] = t_now
             cref[q] = tc
@@ -466,8 +488,8 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
                 scr[q] = closed_cross_up(xs[q], a[q], b[q], Lv[q])
                 nc = heap_push(ck, ci, nc, t_now + (tc + scr[q]), q)
             if record_events:
-                record_event(r, t_now, j[r], q, Vr[q], xs, Pn, record_states, ev_t, ev_j,
-                             ev_case, ev_valve, ev_x, ev_count)
+                record_event(r, t_now, counts[r, CNT_J], q, Vr[q], 0, xs, Pn, record_states,
+                             ev_real, ev_int, ev_count)
         if msum < 0.0:  # rounding of the running sum when all valves close
             msum = 0.0
         # Refined open valves that did not switch go back with their tightened bounds.
@@ -484,27 +506,25 @@ def run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, be
     for q in range(N):
         Tr[q] = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y, group, Pcg,
                            a, b, k, g, f)
-    P[r] = Pn
-    t[r] = t_now
+    xr[N] = Pn
+    clock_state[r, CLK_T] = t_now
     if t_now >= t_end:
-        status[r] = FINISHED
+        counts[r, CNT_STATUS] = FINISHED
 
 
 @njit(cache=True, parallel=True)
-def run_ensemble_queue(t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, group, kg,
-                       t, j, T, P, valve, lev, rng, ksample, status,
-                       record_events, record_states, ev_t, ev_j, ev_case, ev_valve, ev_x,
-                       ev_count, sample_dt, sm_x, sm_v, sm_count, qstats):
+def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x, valve,
+                       clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                       sm_count, qstats):
     """Advance every running trajectory to t_stop with :func:`run_one_queue`."""
-    n = T.shape[0]
+    n = x.shape[0]
     for r in prange(n):
-        if status[r] == FINISHED or status[r] == ZENO:
+        if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
             continue
-        status[r] = RUNNING
-        run_one_queue(r, t_stop, t_end, t0, a, b, k, g, f, m, Tl, Tu, eps, alpha, beta, group,
-                      kg, t, j, T, P, valve, lev, rng, ksample, status, record_events,
-                      record_states, ev_t, ev_j, ev_case, ev_valve, ev_x, ev_count, sample_dt,
-                      sm_x, sm_v, sm_count, qstats)
+        counts[r, CNT_STATUS] = RUNNING
+        run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
+                      clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                      sm_count, qstats)
 
 
 def k_groups(k):

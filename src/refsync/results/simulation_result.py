@@ -19,13 +19,17 @@ class SimulationResult:
     ----------
     events : DataFrame, one row per switching: ``trajectory`` (0-based run index), ``t`` (s),
         ``j`` (jump count after the switching), ``case`` (1-based), ``valve`` (the case's new
-        delta), ``T_1`` ... ``T_N`` (degrees C) and ``P`` (bar) at the switching.
+        delta), ``T_1`` ... ``T_N`` (degrees C) and ``P`` (bar) at the switching. With a
+        compressor rack also ``stages`` (stages running after the event), and a stage change
+        is a row with ``case = 0`` and ``valve`` 1 (a start) or 0 (a stop).
     samples : xarray Dataset with ``T`` (trajectory, time, case), ``P`` (trajectory, time) and
         ``valve`` (trajectory, time, case) on the grid t0 + k sample_dt, or None.
     init : initial states, shape (n, N + 1): T_1 ... T_N, P; ``init_valves`` shape (n, N).
     final : final states, shape (n, N + 1); ``final_valves`` shape (n, N).
     provenance : preset, parameters, noise, seed, horizon, package version.
     kernel_seconds : wall time spent in the compiled kernel (compile excluded).
+    final_stages, init_stages : with a compressor rack, the stages running at t_end and at t0
+        per trajectory (shape (n,)); None without a rack.
     """
 
     events: pd.DataFrame
@@ -37,6 +41,8 @@ class SimulationResult:
     n_jumps: np.ndarray
     provenance: dict = field(default_factory=dict)
     kernel_seconds: float = 0.0
+    final_stages: np.ndarray | None = None
+    init_stages: np.ndarray | None = None
 
     @property
     def n_trajectories(self) -> int:

@@ -1,0 +1,88 @@
+"""The packed arrays the simulation kernels take (plain Python constants: numba folds them).
+
+The driver (:func:`refsync.simulate`) packs the plant and the per-trajectory state into these
+arrays; the kernels of :mod:`refsync.kernels.ensemble` and :mod:`refsync.kernels.queue` read
+and update them in place.
+
+Plant
+-----
+``cases``  float64 [N, CASE_COLS], one row per display case::
+
+    CASE_A    a    1/s            closed valve: dT/dt = -a T + b
+    CASE_B    b    degrees C / s
+    CASE_K    k    1/s            open valve: dT/dt = -k T + g P + f  (k = a + c)
+    CASE_G    g    degrees C / (s bar)   (g = d)
+    CASE_F    f    degrees C / s         (f = b + e)
+    CASE_M    m    bar / s        pressure rise of this case's open valve
+    CASE_TL   T_l  degrees C      cut-out (the valve closes)
+    CASE_TU   T_u  degrees C      cut-in (the valve opens)
+    CASE_EPS  eps  degrees C      switching-noise half-width (0: deterministic)
+
+``stages`` float64 [K + 1, STAGE_COLS]: the manifold with s stages running,
+``dP/dt = -alpha(s) P + beta(s) + sum_i m_i delta_i``::
+
+    STAGE_ALPHA  alpha(s)  1/s     (alpha(0) = 0 is allowed: P linear in time)
+    STAGE_BETA   beta(s)   bar / s
+
+Without a rack the table has one row (K = 0): the paper's fixed (alpha, beta), and no
+controller events. With a rack (K >= 1) ``control`` float64 [CTRL_COLS] holds the
+neutral-zone controller::
+
+    CTRL_P_ON      bar   a stage starts when P >= p_on and s < K
+    CTRL_P_OFF     bar   a stage stops when P <= p_off and s >= 1
+    CTRL_MIN_STEP  s     least time between two stage changes
+
+Run
+---
+``times`` float64 [4]: RUN_T0, RUN_T_END (s), RUN_DT (sampled method's step, s),
+RUN_SAMPLE_DT (s, 0: no samples). ``options`` int64 [4]: OPT_METHOD, OPT_CLOCK,
+OPT_RECORD_EVENTS, OPT_RECORD_STATES (0/1).
+
+Per-trajectory state (row r)
+----------------------------
+``x``      float64 [n, N + 1]: T_1 ... T_N (degrees C), P (bar).
+``valve``  int8 [n, N]: delta_i.
+``clock``  float64 [n, CLK_COLS]: CLK_T (hybrid time, s), CLK_TIMER (s since the last stage
+           change, +inf before the first).
+``counts`` int64 [n, CNT_COLS]: CNT_J (jumps), CNT_STAGES (stages running), CNT_KSAMPLE (next
+           sample index), CNT_STATUS (RUNNING, FINISHED, BUFFER_FULL, ZENO).
+``noise``  float64 [n, NOISE_ROWS, N]: NOISE_LEV (distance clock: the switching offset U of
+           the active facet; other clocks: its exponential target E), NOISE_LAM (integrated
+           hazard so far), NOISE_AUX (sampled method, distance clock: running maximum of u).
+``rng``    uint64 [n, 4]: xoshiro256** states.
+
+Buffers (flushed by the driver when full)
+-----------------------------------------
+``ev_real``  float64 [n, cap, 1 + nx]: EV_T (s), then the state (T_1 ... T_N, P) at the event
+             when states are recorded (nx = N + 1, else 0).
+``ev_int``   int64 [n, cap, EVI_COLS]: EVI_J, EVI_CASE (0-based case; -1 for a stage change),
+             EVI_VALVE (new delta; for a stage change 1 start, 0 stop), EVI_STAGES (stages
+             running after the event).
+``ev_count`` int64 [n].
+``sm_x`` float64 [n, cap, N + 1], ``sm_v`` int8 [n, cap, N], ``sm_count`` int64 [n]: samples.
+"""
+
+CASE_A, CASE_B, CASE_K, CASE_G, CASE_F, CASE_M, CASE_TL, CASE_TU, CASE_EPS = range(9)
+CASE_COLS = 9
+CASE_COLUMNS = ("a", "b", "k", "g", "f", "m", "T_l", "T_u", "eps")
+
+STAGE_ALPHA, STAGE_BETA = 0, 1
+STAGE_COLS = 2
+
+CTRL_P_ON, CTRL_P_OFF, CTRL_MIN_STEP = 0, 1, 2
+CTRL_COLS = 3
+
+RUN_T0, RUN_T_END, RUN_DT, RUN_SAMPLE_DT = 0, 1, 2, 3
+OPT_METHOD, OPT_CLOCK, OPT_RECORD_EVENTS, OPT_RECORD_STATES = 0, 1, 2, 3
+
+CLK_T, CLK_TIMER = 0, 1
+CLK_COLS = 2
+CNT_J, CNT_STAGES, CNT_KSAMPLE, CNT_STATUS = 0, 1, 2, 3
+CNT_COLS = 4
+NOISE_LEV, NOISE_LAM, NOISE_AUX = 0, 1, 2
+NOISE_ROWS = 3
+
+EV_T = 0
+EVI_J, EVI_CASE, EVI_VALVE, EVI_STAGES = 0, 1, 2, 3
+EVI_COLS = 4
+RACK_CASE = -1  # EVI_CASE of a stage change (case 0 in the event table)
