@@ -1,0 +1,143 @@
+"""The compressor rack in the compiled kernels (issue 10): closed forms at alpha(0) = 0, the
+'Done when' run against an independent event loop, both kernels giving the same events, the
+event table's stages column and the API around it."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+import refsync
+import refsync.simulation as S
+from refsync.errors import InputError
+from refsync.kernels import rack as R
+from refsync.model.compressor import Compressor
+from refsync.noise.thickening import NoiseSpec
+from rack_reference_loop import reference_events
+
+# The issue's [compressor] table: 4 stages of 0.07 m^3/s on the physical plant (Table 1:
+# V_suc drho = 5 * 4.6 = 23, a_rho = 4.6, b_rho = 0.4, m_r,const = 0.2 kg/s).
+RACK = Compressor(stages=4, alpha_stage=0.07 * 4.6 / 23, beta_0=0.2 / 23,
+                  beta_stage=-0.07 * 0.4 / 23, p_on=1.0, p_off=0.6, min_step_s=30,
+                  start_stages=4)
+
+
+def rack_plant():
+    return refsync.preset("physical").replace(compressor=RACK)
+
+
+def run(plant, t_end, init, kernel="auto", **kw):
+    old = S.KERNEL
+    S.KERNEL = kernel
+    try:
+        return S.simulate(plant, t_end, [init], threads=1, progress=False, **kw)
+    finally:
+        S.KERNEL = old
+
+
+# --- closed forms with no stage running (alpha = 0: P linear in time) -----------------------
+
+K_, G_, F_ = 0.0069, -0.0506, -0.0822   # an open physical case: k = a + c, g = d, f = b + e
+P0, C = 0.4, 0.0087 + 0.0435          # bar, bar/s
+
+
+def t_open_quad(T0, s):
+    """T(s) of dT/ds = -k T + g (P0 + C s) + f by quadrature (Duhamel)."""
+    val, _ = quad(lambda r: math.exp(-K_ * (s - r)) * (G_ * (P0 + C * r) + F_), 0.0, s,
+                  epsabs=1e-14, epsrel=1e-13)
+    return T0 * math.exp(-K_ * s) + val
+
+
+@pytest.mark.parametrize("s", [1e-6, 0.3, 20.0, 400.0])
+def test_open_temperature_at_alpha_zero(s):
+    assert R.temp_open_lin(3.0, K_, G_, F_, P0, C, s) == pytest.approx(t_open_quad(3.0, s),
+                                                                        rel=1e-12, abs=1e-13)
+    # the mode dispatch takes this form at alpha = 0 (A = forcing, B = P0)
+    A, B = R.mode_coeffs(P0, 0.0, C)
+    assert R.m_temp(3.0, 1, 0.0, 0.0, K_, G_, F_, A, B, 0.0, s) == \
+        R.temp_open_lin(3.0, K_, G_, F_, P0, C, s)
+    assert R.m_pressure(A, B, 0.0, s) == P0 + C * s
+
+
+def test_lin_int_series_and_closed_form_agree():
+    for k in (1e-9, 1e-3, 0.05):
+        for s in (0.1, 1.0, 50.0, 1.9, 2.1):
+            exact, _ = quad(lambda r: math.exp(-k * (s - r)) * r, 0.0, s, epsrel=1e-14)
+            assert R.lin_int(k, s) == pytest.approx(exact, rel=1e-13)
+
+
+def test_open_crossing_at_alpha_zero():
+    # cooling from 3 degrees C towards the level 1 while P rises linearly
+    s = R.open_cross_lin(3.0, K_, G_, F_, P0, C, 1.0, -1.0, 0.0)
+    root = brentq(lambda u: t_open_quad(3.0, u) - 1.0, 0.0, s * 1.5 + 1.0, xtol=1e-13)
+    assert s == pytest.approx(root, abs=1e-9)
+    # a rising pressure that stops the cooling before the level (a case with g > 0): never;
+    # the critical point is where T' = T'(0) exp(-k s) + g c phi(k, s) vanishes
+    assert R.open_cross_lin(3.0, K_, 0.05, -0.01, P0, 0.2, -1.0, -1.0, 0.0) == math.inf
+    s_star = R.m_open_critical(3.0, K_, 0.05, -0.01, 0.2, P0, 0.0)
+    d0 = -K_ * 3.0 + 0.05 * P0 - 0.01
+    assert d0 * math.exp(-K_ * s_star) + 0.05 * 0.2 * (1 - math.exp(-K_ * s_star)) / K_ == \
+        pytest.approx(0.0, abs=1e-15)
+
+
+def test_pressure_reach_and_controller():
+    # alpha = 0: P = B + A s reaches p_on = 1 at (1 - 0.4) / 0.05 = 12 s
+    assert R.pressure_reach(0.05, 0.4, 0.0, 1.0, 1.0, 0.0) == pytest.approx(12.0, rel=1e-15)
+    s, d = R.rack_next(0, 4, math.inf, 0.05, 0.4, 0.0, 1.0, 0.6, 30.0)
+    assert (s, d) == (pytest.approx(12.0), 1)
+    # the timer holds the start back to its expiry, where the condition still holds
+    s, d = R.rack_next(0, 4, 10.0, 0.05, 0.4, 0.0, 1.0, 0.6, 30.0)
+    assert (s, d) == (pytest.approx(20.0), 1)
+    # alpha > 0, P falling towards Pinf = 0.3 from 0.9: the stop at p_off = 0.6
+    A, B = R.mode_coeffs(0.9, 0.05, 0.015)
+    s, d = R.rack_next(2, 4, math.inf, A, B, 0.05, 1.0, 0.6, 30.0)
+    assert d == -1 and s == pytest.approx(math.log(0.6 / 0.3) / 0.05, rel=1e-13)
+    # all stages running and P high: no start possible, no stop due
+    assert R.rack_next(4, 4, math.inf, 2.0, 0.5, 0.05, 1.0, 0.6, 30.0)[0] == math.inf
+
+
+# --- the 'Done when' run against an independent implementation -----------------------------
+
+@pytest.fixture(scope="module")
+def reference():
+    return np.array(reference_events(rack_plant(), [0.0, 2.5, 0.8], 5000.0))
+
+
+@pytest.mark.parametrize("kernel", ["dense", "auto"])
+def test_done_when_run_matches_independent_loop(reference, kernel):
+    res = run(rack_plant(), 5000.0, [0.0, 2.5, 0.8], kernel)
+    ev = res.events
+    assert list(ev.columns[:6]) == ["trajectory", "t", "j", "case", "valve", "stages"]
+    got = ev[["t", "case", "valve", "stages"]].to_numpy()
+    assert len(reference) > 150 and (reference[:, 1] == 0).sum() > 50  # the rack acts
+    assert got.shape == reference.shape
+    np.testing.assert_array_equal(got[:, 1:], reference[:, 1:])
+    np.testing.assert_allclose(got[:, 0], reference[:, 0], rtol=0, atol=1e-6)
+    assert (ev["j"].to_numpy() == np.arange(1, len(ev) + 1)).all()  # j counts every jump
+    assert res.final_stages.tolist() == [int(reference[-1, 3])]
+    assert set(np.unique(ev["stages"])) <= set(range(5)) and 0 in set(ev["stages"])
+
+
+# --- API ---------------------------------------------------------------------------------
+
+def test_stages_argument_and_errors():
+    plant = rack_plant()
+    res = run(plant, 200.0, [0.0, 2.5, 0.8], stages=[0, 4], n=2)
+    assert res.init_stages.tolist() == [0, 4]
+    first = res.events.groupby("trajectory").first()
+    # with no stage running P rises linearly from 0.8: a start at once is due (P < p_on, no),
+    # so trajectory 0's first event is the start at P = p_on
+    assert first.loc[0, "case"] == 0 and first.loc[0, "valve"] == 1
+    assert first.loc[0, "P"] == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(InputError, match="stages"):
+        run(plant, 10.0, [0.0, 2.5, 0.8], stages=5)
+    with pytest.raises(InputError, match="stages"):
+        run(refsync.preset("physical"), 10.0, [0.0, 2.5, 0.8], stages=1)
+    with pytest.raises(InputError, match="sampled"):
+        run(plant, 10.0, [0.0, 2.5, 0.8], noise=NoiseSpec(0.1, method="sampled", dt=1.0))
+
+
+def test_no_rack_no_stages_column():
+    res = run(refsync.preset("physical"), 500.0, [0.0, 2.5, 0.8])
+    assert "stages" not in res.events and res.final_stages is None
