@@ -62,3 +62,21 @@ def test_start_stages_argument(plant):
     assert ev["stages"].iloc[0] in (0, 1)
     with pytest.raises(Exception, match="argument stages"):
         simulate_ivp(plant, 200.0, INIT, stages=9)
+
+
+def test_kernel_matches_the_solve_ivp_reference(plant, reference):
+    """The issue's 'Done when': the compiled kernel's events (time, case, valve, stages) equal
+    the independent solve_ivp reference's to 1e-6 s."""
+    import refsync
+    from refsync import simulation
+    for kernel in ("auto", "dense"):
+        old = simulation.KERNEL
+        simulation.KERNEL = kernel
+        try:
+            ev = refsync.simulate(plant, 5000.0, [INIT], progress=False).events
+        finally:
+            simulation.KERNEL = old
+        assert len(ev) == len(reference)
+        for col in ("case", "valve", "stages", "j"):
+            np.testing.assert_array_equal(ev[col].to_numpy(), reference[col].to_numpy())
+        np.testing.assert_allclose(ev["t"], reference["t"], rtol=0, atol=1e-6)

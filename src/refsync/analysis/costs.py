@@ -467,8 +467,10 @@ def estimate_costs(plant: Plant, noise=None, n: int = 10, t_end: float = 1e5, se
                               "rack (no 'stages' in the events); costs of a rack need them")
     groups = dict(tuple(run.events.groupby("trajectory", sort=True)))
     empty = run.events.iloc[:0]
+    init_stages = getattr(run, "init_stages", None)
     rows = [trajectory_costs(plant, groups.get(r, empty), run.init[r], t_end,
-                             init_valves=run.init_valves[r], burn_in=burn_in)
+                             init_valves=run.init_valves[r], burn_in=burn_in,
+                             init_stages=None if init_stages is None else int(init_stages[r]))
             for r in range(n)]
     values = pd.DataFrame(rows, index=pd.RangeIndex(n, name="trajectory"))
     eps = noise.eps_array(plant)
