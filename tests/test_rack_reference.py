@@ -80,3 +80,22 @@ def test_kernel_matches_the_solve_ivp_reference(plant, reference):
         for col in ("case", "valve", "stages", "j"):
             np.testing.assert_array_equal(ev[col].to_numpy(), reference[col].to_numpy())
         np.testing.assert_allclose(ev["t"], reference["t"], rtol=0, atol=1e-6)
+
+
+def test_rack_orbit_against_the_reference(plant):
+    """find_orbit with a rack: period and offset multiplier checked on solve_ivp runs."""
+    from refsync.analysis.orbit import find_orbit, opening_lags
+    orbit = find_orbit(plant)
+    assert orbit.method == "rack-section" and orbit.stable
+    rack = plant.compressor
+    # Period: late openings of case 1 in the reference from the same synchronized start.
+    ref = simulate_ivp(plant, 40 * orbit.period_s, [0.0, 0.0, rack.p_off])
+    opens = ref[(ref["case"] == 1) & (ref["valve"] == 1)]["t"].to_numpy()
+    assert np.diff(opens)[-5:] == pytest.approx([orbit.period_s] * 5, abs=1e-6)
+    # Multiplier: lag ratios of an offset case 2 in the reference.
+    start = list(orbit.cut_out_state)
+    start[1] += 1e-5
+    ref = simulate_ivp(plant, 12 * orbit.period_s, start, stages=int(ref["stages"].iloc[-1]))
+    lags = opening_lags(ref[ref["case"] >= 1], 2, case=2)
+    ratios = lags[3:9] / lags[2:8]
+    assert np.median(ratios) == pytest.approx(orbit.offset_multiplier, abs=1e-3)

@@ -24,6 +24,17 @@ switching instants (2 for the synchronized orbit, the paper's l = 2).
 For plants with different cases the synchronized orbit is not on the diagonal; it is then found
 by following the trajectory from a synchronized start until its return to the section "case 1
 opens" converges, and the multiplier is estimated from the geometric convergence.
+
+With a compressor rack the cut-out map is no longer one-dimensional: the section state also
+holds the running stages and the controller's timer, and the orbit may pass the section q > 1
+times per period (the rack's stage pattern repeating every q valve cycles). The orbit is then
+found by following the trajectory from the synchronized start (every case at T_l, P = p_off,
+``start_stages``) until the section state "case 1 opens" -- (T, P, stages, timer clipped at
+min_step_s) -- repeats after q sections (q <= 8) to 1e-9; ``jumps_per_period`` counts valve
+switchings and stage changes. ``pressure_multiplier`` is the geometric convergence rate of
+that sequence per period (0 when it lands on the orbit in finitely many steps, as the rack's
+thresholds and timer can make it), ``offset_multiplier`` the per-period contraction of a
+small offset of case 2 (identical cases) as without a rack.
 """
 from __future__ import annotations
 
@@ -128,6 +139,8 @@ def find_orbit(plant: Plant, offset: float = 1e-4) -> OrbitResult:
     offset : degrees C, initial temperature offset used to measure the offset multiplier.
     """
     plant = plant.validated()
+    if plant.compressor is not None:
+        return _orbit_with_rack(plant, offset)
     if not plant.identical_cases():
         return _orbit_by_section(plant)
     N = plant.n_cases
@@ -232,3 +245,93 @@ def _orbit_by_section(plant: Plant, max_periods: int = 4000) -> OrbitResult:
         multiplier_error=float(np.std(ratios[-5:])) if len(ratios) else 0.0,
         stable=bool(abs(mult) < 1.0), method="section",
         notes=["heterogeneous cases: orbit found by convergence of the section map"])
+
+
+def _orbit_with_rack(plant: Plant, offset: float = 1e-4, max_periods: int = 3000,
+                     max_q: int = 8, tol: float = 1e-9) -> OrbitResult:
+    """The synchronized orbit of a plant with a rack (see the module docstring)."""
+    N = plant.n_cases
+    rack = plant.compressor
+    start = [cc.T_l for cc in plant.cases] + [rack.p_off]
+    t_closed = max(np.log((cc.b / cc.a - cc.T_l) / (cc.b / cc.a - cc.T_u)) / cc.a
+                   for cc in plant.cases)
+    horizon = max_periods * 1.2 * t_closed
+    ev = simulate(plant, horizon, [start], progress=False).events
+    cols = [f"T_{i}" for i in range(1, N + 1)] + ["P"]
+    sec = ev[(ev["case"] == 1) & (ev["valve"] == 1)]
+    if len(sec) < 4 * max_q:
+        raise SimulationError("the rack's trajectory opened case 1 too rarely to find an orbit")
+    stage_t = ev.loc[ev["case"] == 0, "t"].to_numpy()
+    times = sec["t"].to_numpy()
+    last = np.searchsorted(stage_t, times, side="right") - 1
+    tau = np.where(last >= 0, times - stage_t[np.maximum(last, 0)], np.inf)
+    Z = np.column_stack([sec[cols].to_numpy(), np.minimum(tau, rack.min_step_s)])
+    S = sec["stages"].to_numpy()
+    scale = 1.0 + np.abs(Z).max(axis=1)
+    best = None
+    for q in range(1, max_q + 1):
+        d = np.linalg.norm(Z[q:] - Z[:-q], axis=1)
+        ok = np.nonzero((d < tol * scale[q:]) & (S[q:] == S[:-q]))[0]
+        if len(ok) and (best is None or ok[0] + q < best[1] + best[0]):
+            best = (q, int(ok[0]), d)
+        if best is not None and best[0] == q:
+            break
+    if best is None:
+        raise SimulationError(f"no periodic orbit of the rack found within {max_periods} "
+                              f"periods and {max_q} valve cycles per period (the stages' "
+                              "pattern does not repeat: quasi-periodic or longer)")
+    q, k, d = best
+    t0, t1 = times[k], times[k + q]
+    between = ev[(ev["t"] >= t0) & (ev["t"] < t1)]
+    # Convergence rate of the section sequence, per period (q sections).
+    dd = d[: k + 1]
+    ratios = dd[q:] / dd[:-q] if len(dd) > q else np.array([])
+    ratios = ratios[np.isfinite(ratios) & (dd[:-q] > 1e-7)] if len(ratios) else ratios
+    pressure_mult = float(np.median(ratios[-5:])) if len(ratios) else 0.0
+    closes = between[between["valve"] == 0]
+    closes = closes[closes["case"] >= 1]
+    cut = closes.iloc[-1] if len(closes) else between.iloc[-1]
+    lo = np.array([cc.T_l for cc in plant.cases] + [0.0])
+    hi = np.array([cc.T_u for cc in plant.cases] + [np.inf])
+    cut_state = np.clip(cut[cols].to_numpy(float), lo, hi)
+    notes = [f"compressor rack: {q} valve cycle(s) per period, "
+             f"{int(((between['case'] == 0) & (between['valve'] == 1)).sum())} stage start(s) "
+             f"per period; stages {int(between['stages'].min())}..{int(between['stages'].max())}"]
+    offset_mult, err = 0.0, 0.0
+    if N >= 2 and plant.identical_cases():
+        m1 = _rack_offset_multiplier(plant, cut_state, int(cut["stages"]), offset, q)
+        m2 = _rack_offset_multiplier(plant, cut_state, int(cut["stages"]), offset / 10, q)
+        offset_mult, err = m2, abs(m1 - m2)
+    elif N >= 2:
+        notes.append("heterogeneous cases: only the section's convergence rate is measured")
+    mult = offset_mult if abs(offset_mult) >= abs(pressure_mult) else pressure_mult
+    opens = between[(between["case"] >= 1) & (between["valve"] == 1)]
+    return OrbitResult(
+        preset=plant.name, n_cases=N, period_s=float(t1 - t0),
+        cut_out_state=[float(x) for x in cut_state],
+        cut_in_state=[float(x) for x in np.clip(Z[k, :N + 1], lo, hi)],
+        peak_pressure=float(between["P"].max()),
+        open_duration_s=float(cut["t"] - opens["t"].iloc[0]) if q == 1 else float("nan"),
+        jumps_per_period=int(len(between)),
+        transitions_per_period=int(between["t"].round(9).nunique()),
+        multiplier=float(mult), offset_multiplier=float(offset_mult),
+        pressure_multiplier=pressure_mult, multiplier_error=float(err),
+        stable=bool(abs(mult) + err < 1.0), method="rack-section", notes=notes)
+
+
+def _rack_offset_multiplier(plant: Plant, cut_state, stages: int, offset: float, q: int) -> float:
+    """Per-period (q valve cycles) contraction of an offset of case 2 from the rack orbit's
+    cut-out state (the timer starts expired, a transient that the later ratios forget)."""
+    state = list(cut_state)
+    state[1] = plant.cases[1].T_l + offset
+    t_closed = max(np.log((cc.b / cc.a - cc.T_l) / (cc.b / cc.a - cc.T_u)) / cc.a
+                   for cc in plant.cases)
+    cycles = 6 * q + 2
+    run = simulate(plant, cycles * 2.0 * t_closed, [state], progress=False, stages=stages)
+    lags = opening_lags(run.events[run.events["case"] >= 1], plant.n_cases, case=2)
+    zero = np.nonzero(lags == 0.0)[0]
+    lags = lags[: zero[0]] if len(zero) else lags
+    if len(lags) < 2 * q + 2:
+        raise SimulationError("could not follow the offset between the cases on the rack's orbit")
+    ratios = lags[2 * q:] / lags[q:-q]
+    return float(np.median(ratios))
