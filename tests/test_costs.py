@@ -151,3 +151,18 @@ def test_costs_cli_errors(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("refsync: error: --epsilon") and err.count("\n") == 1
+
+
+def test_sweep_reports_a_cost(tmp_path, capsys):
+    """refsync sweep --metric <cost>: f is that cost's ensemble mean, as estimate_costs gives
+    it with the task's seed."""
+    code = main(["sweep", "--preset", "paper", "--epsilon", "0.1", "--n", "3", "--t-end", "5e3",
+                 "--seed", "1", "--metric", "pressure_p99_bar", "--store", str(tmp_path / "s"),
+                 "--workers", "1", "--json"])
+    assert code == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["metric"] == "pressure_p99_bar"
+    direct = estimate_costs(refsync.preset("paper"), NoiseSpec(epsilon=0.1), n=3, t_end=5e3,
+                            seed=row["task_seed"])
+    assert row["f"] == pytest.approx(direct.summary["pressure_p99_bar"], rel=1e-12)
+    assert row["ci_low"] == pytest.approx(direct.summary["pressure_p99_bar_ci_low"], rel=1e-12)

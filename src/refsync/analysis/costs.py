@@ -64,7 +64,12 @@ DAY_S = 86400.0
 HOUR_S = 3600.0
 PERCENTILE = 0.99
 COMPRESSOR_METRICS = ("starts_per_day", "stops_per_day", "stage_changes_per_day", "mean_stages")
-SHARES = ("share_above_t_u",)  # shares in [0, 1] (their intervals are clipped to it)
+SHARES = ("share_above_t_u",)
+# The per-trajectory values a sweep can report (``refsync sweep --metric NAME``): the sweep's
+# f, ci_low, ci_high are then that value's ensemble mean and 95 % interval.
+SWEEP_METRICS = ("starts_per_day", "stage_changes_per_day", "mean_stages", "pressure_mean_bar",
+                 "pressure_p99_bar", "pressure_max_bar", "valve_cycles_per_hour",
+                 "temperature_mean_c", "share_above_t_u", "temperature_max_c")  # shares in [0, 1] (their intervals are clipped to it)
 
 
 def _phi(r, t):

@@ -43,7 +43,9 @@ FLAGS = {"plants": "--preset", "epsilon": "--epsilon", "cases": "--cases", "cloc
 @click.option("--seed", default=None, metavar="INT",
               help="Sweep seed; each task's seed derives from it and the plant (default 1).")
 @click.option("--metric", default=None, metavar="NAME",
-              help=f"Synchronization measure: {', '.join(METRICS)} (default peak).")
+              help=f"Synchronization measure: {', '.join(METRICS)} (default peak), or a cost "
+                   "of refsync costs (e.g. starts_per_day, pressure_p99_bar; docs/compressor.md): "
+                   "f is then its mean.")
 @click.option("--ci", default=None, metavar="NAME",
               help=f"Confidence interval across trajectories: {', '.join(CI_METHODS)} (default t).")
 @click.option("--chunk", default=None, metavar="K",

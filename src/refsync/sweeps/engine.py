@@ -85,9 +85,12 @@ def run_chunk(job: dict) -> dict:
     ``t_end`` (s), ``burn_in`` (s), ``metric``, ``seed`` (the task's), ``start``, ``stop``,
     ``threads``, ``name``, ``task_id`` and ``coords``.
     """
+    from ..analysis.costs import SWEEP_METRICS
     from ..analysis.prevalence import estimate_prevalence
     started = time.perf_counter()
     plant, metric = job["plant"], job["metric"]
+    if metric in SWEEP_METRICS:
+        return _run_cost_chunk(job, started)
     orbit, levels, ref = _references(plant, metric)
     res = estimate_prevalence(plant, job["noise"], n=job["stop"] - job["start"],
                               t_end=job["t_end"], seed=job["seed"], burn_in=job["burn_in"],
@@ -120,6 +123,34 @@ def run_chunk(job: dict) -> dict:
     }
 
 
+def _run_cost_chunk(job: dict, started: float) -> dict:
+    """A chunk of a sweep whose metric is a cost (refsync.analysis.costs): the per-trajectory
+    values of that cost; no peaks, so the dwell-time samples are empty."""
+    from ..analysis.costs import estimate_costs
+    plant, metric = job["plant"], job["metric"]
+    res = estimate_costs(plant, job["noise"], n=job["stop"] - job["start"], t_end=job["t_end"],
+                         seed=job["seed"], burn_in=job["burn_in"],
+                         threads=_kernel_threads(job["threads"]), seed_offset=job["start"],
+                         ci_method=CI_METHOD, confidence=CONFIDENCE)
+    values = res.per_trajectory[metric].to_numpy(float)
+    return {
+        "name": job["name"], "task_id": job["task_id"], "coords": job["coords"],
+        "start": job["start"], "stop": job["stop"], "seed": job["seed"],
+        "per_trajectory": {"value": values},
+        "arrays": {k: np.zeros(0, dtype=np.int64 if k.endswith("peaks") else float)
+                   for k in DWELL_ARRAYS},
+        "f": res.summary[metric], "ci_low": res.summary[f"{metric}_ci_low"],
+        "ci_high": res.summary[f"{metric}_ci_high"], "dwell": {},
+        "meta": {"plant": plant.to_dict(), "noise": dataclasses.asdict(job["noise"]),
+                 "t_end": job["t_end"], "burn_in": job["burn_in"], "metric": metric,
+                 "seed_offset": job["start"], "n_sync_peaks": 0, "n_desync_peaks": 0,
+                 "levels": None, "overlap_reference": None, "init": res.init,
+                 "kernel_seconds": 0.0, "seconds": time.perf_counter() - started,
+                 "host": socket.gethostname(), "pid": os.getpid(), "worker": None,
+                 "refsync": __version__, "ci_method": CI_METHOD, "confidence": CONFIDENCE},
+    }
+
+
 # -- combining the chunks of a task --------------------------------------------------------------
 def combine_chunks(parts: list[dict], metric: str, ci: str = CI_METHOD) -> dict:
     """A task's results from its chunks (ordered by ``start``): f and the confidence interval
@@ -129,8 +160,13 @@ def combine_chunks(parts: list[dict], metric: str, ci: str = CI_METHOD) -> dict:
     parts = sorted(parts, key=lambda p: p["start"])
     values = np.concatenate([np.asarray(p["per_trajectory"]["value"], dtype=float)
                              for p in parts])
-    upper = None if metric == "overlap" else 1.0
-    f, lo, hi = confidence_interval(values, ci, CONFIDENCE, upper, parts[0]["seed"])
+    from ..analysis.costs import SWEEP_METRICS, summarize
+    if metric in SWEEP_METRICS:  # a cost: the same interval as refsync costs gives
+        s = summarize(pd.DataFrame({metric: values}), ci, CONFIDENCE, parts[0]["seed"])
+        f, lo, hi = s[metric], s[f"{metric}_ci_low"], s[f"{metric}_ci_high"]
+    else:
+        upper = None if metric == "overlap" else 1.0
+        f, lo, hi = confidence_interval(values, ci, CONFIDENCE, upper, parts[0]["seed"])
     cat = {k: np.concatenate([np.asarray(p["arrays"][k]) for p in parts]) for k in DWELL_ARRAYS}
     n_sync = sum(int(p["meta"]["n_sync_peaks"]) for p in parts)
     n_desync = sum(int(p["meta"]["n_desync_peaks"]) for p in parts)

@@ -259,7 +259,8 @@ def sweep_spec(plants=("paper",), epsilon=(0.0,), *, cases=None, clocks=("distan
     t_end = v.in_range(t_end, src["t_end"], 0.0, 1e15, lo_open=True)
     seed = v.as_int(seed, src["seed"], 0)
     burn_in = v.in_range(burn_in, src["burn_in"], 0.0, t_end, hi_open=True)
-    v.choice(metric, src["metric"], METRICS)
+    from ..analysis.costs import SWEEP_METRICS
+    v.choice(metric, src["metric"], METRICS + SWEEP_METRICS)
     v.choice(ci, src["ci"], CI_METHODS)
     v.choice(method, src["method"], METHODS)
     if dt is not None:
