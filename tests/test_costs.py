@@ -166,3 +166,16 @@ def test_sweep_reports_a_cost(tmp_path, capsys):
                             seed=row["task_seed"])
     assert row["f"] == pytest.approx(direct.summary["pressure_p99_bar"], rel=1e-12)
     assert row["ci_low"] == pytest.approx(direct.summary["pressure_p99_bar_ci_low"], rel=1e-12)
+
+
+def test_synchronization_values(rack_plant):
+    # Two identical cases started together stay together: every open moment has both open.
+    ev = simulate_ivp(rack_plant, T_END, [0.0, 0.0, 0.6])
+    c = trajectory_costs(rack_plant, ev, [0.0, 0.0, 0.6], T_END)
+    assert c["share_all_open"] == pytest.approx(c["duty"], rel=1e-12)
+    assert c["chi"] == pytest.approx(1.0, abs=1e-9)
+    assert c["coincidence"] == pytest.approx(1.0 / c["duty"], rel=1e-9)
+    # Started apart they are never open together here (short open times): chi < 1.
+    ev = simulate_ivp(rack_plant, T_END, INIT)
+    c = trajectory_costs(rack_plant, ev, INIT, T_END)
+    assert c["share_all_open"] < c["duty"] and c["chi"] < 0.9

@@ -33,7 +33,13 @@ Per trajectory, over the window [burn_in, t_end]:
 * ``temperature_mean_c``: time-mean case temperature (mean over cases; ``temperature_mean_c_i``
   per case); ``share_above_t_u``: share of time a case is above its cut-in temperature T_u
   (mean over cases; ``share_above_t_u_i`` per case); ``temperature_max_c``: the largest case
-  temperature.
+  temperature;
+* synchronization, exact from the valve modes: ``duty`` (mean share of time a valve is open),
+  ``share_all_open`` (share of time every valve is open), ``chi`` (Golomb-Rinzel index,
+  chi^2 = Var_t[n] / (N sum_i p_i (1 - p_i)), n the open valves, p_i the duties) and
+  ``coincidence`` (E_t[n (n - 1)] over its value for independent valves with the same duties:
+  1 independent, 1 / p all together), the definitions of the orbit-free measures of
+  :mod:`refsync.analysis.sync`.
 
 Plants without a rack: ``starts_per_day``, ``stops_per_day``, ``stage_changes_per_day`` and
 ``mean_stages`` are NaN (null in JSON) and there are no ``share_stages_s`` keys; everything else
@@ -69,7 +75,8 @@ SHARES = ("share_above_t_u",)
 # f, ci_low, ci_high are then that value's ensemble mean and 95 % interval.
 SWEEP_METRICS = ("starts_per_day", "stage_changes_per_day", "mean_stages", "pressure_mean_bar",
                  "pressure_p99_bar", "pressure_max_bar", "valve_cycles_per_hour",
-                 "temperature_mean_c", "share_above_t_u", "temperature_max_c")  # shares in [0, 1] (their intervals are clipped to it)
+                 "temperature_mean_c", "share_above_t_u", "temperature_max_c", "chi",
+                 "share_all_open")  # shares in [0, 1] (their intervals are clipped to it)
 
 
 def _phi(r, t):
@@ -236,6 +243,19 @@ def trajectory_costs(plant: Plant, events: pd.DataFrame, init, t_end: float, *,
     out["temperature_mean_c"] = float(np.mean(mean_T))
     out["share_above_t_u"] = float(np.mean(above / window))
     out["temperature_max_c"] = float(np.max(t_max))
+    # Synchronization, exactly from the valve modes of the intervals (the definitions of the
+    # orbit-free measures of refsync.analysis.sync: chi, coincidence).
+    n_open = iv.delta.sum(axis=1)
+    duty = (iv.delta * L[:, None]).sum(axis=0) / window
+    mean_n = float(np.sum(n_open * L) / window)
+    second_n = float(np.sum(n_open * n_open * L) / window)
+    var_n = max(second_n - mean_n * mean_n, 0.0)
+    den = N * float(np.sum(duty * (1.0 - duty)))
+    chance = float(np.sum(duty) ** 2 - np.sum(duty * duty))
+    out["duty"] = float(np.mean(duty))
+    out["share_all_open"] = float(np.sum(L[n_open == N]) / window)
+    out["chi"] = math.sqrt(min(var_n / den, 1.0)) if den > 1e-12 else math.nan
+    out["coincidence"] = (second_n - mean_n) / chance if chance > 1e-12 else math.nan
     for i in range(N):
         out[f"valve_cycles_per_hour_{i + 1}"] = float(cycles[i])
         out[f"temperature_mean_c_{i + 1}"] = float(mean_T[i])
@@ -414,7 +434,7 @@ def summarize(values: pd.DataFrame, ci_method: str = "t", confidence: float = 0.
         if not np.isfinite(x).any():
             out[col] = out[f"{col}_ci_low"] = out[f"{col}_ci_high"] = math.nan
             continue
-        upper = 1.0 if col.startswith(("share_", )) else None
+        upper = 1.0 if col.startswith(("share_", "duty", "chi")) else None
         # confidence_interval clips below at 0: shift signed values (temperatures) so the
         # clip cannot act (the t and BCa intervals are translation-equivariant).
         shift = 0.0

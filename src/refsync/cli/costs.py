@@ -69,7 +69,9 @@ ROWS = [("starts_per_day", "compressor starts / day", "{:.1f}"),
         ("valve_cycles_per_hour", "valve cycles / h per case", "{:.3f}"),
         ("temperature_mean_c", "T mean, degC", "{:.4f}"),
         ("share_above_t_u", "share of time above T_u", "{:.5f}"),
-        ("temperature_max_c", "T max, degC", "{:.4f}")]
+        ("temperature_max_c", "T max, degC", "{:.4f}"),
+        ("chi", "synchrony chi", "{:.4f}"),
+        ("share_all_open", "share of time all open", "{:.5f}")]
 
 
 def _table(results):
