@@ -20,7 +20,7 @@ FLAGS = {"plants": "--preset", "epsilon": "--epsilon", "cases": "--cases", "cloc
 
 @click.command("sweep")
 @click.option("--preset", "plants", default=None, metavar="P1,P2,..",
-              help="Parameter sets: preset names (paper, physical) and/or plant FILE.toml "
+              help="Parameter sets: preset names (paper, physical, store) and/or plant FILE.toml "
                    "(default paper).")
 @click.option("--config", "config_path", default=None, metavar="SWEEP.toml",
               help="Sweep definition (docs/sweeps.md); flags given as well override its keys.")
