@@ -99,3 +99,37 @@ def test_rack_orbit_against_the_reference(plant):
     lags = opening_lags(ref[ref["case"] >= 1], 2, case=2)
     ratios = lags[3:9] / lags[2:8]
     assert np.median(ratios) == pytest.approx(orbit.offset_multiplier, abs=1e-3)
+
+
+def _variant(name):
+    import dataclasses
+    base = preset("physical")
+    c = base.cases[0]
+    if name == "on-off compressor (K = 1, no timer)":
+        return base, Compressor.from_stage_flow(1, 0.28, p_on=0.9, p_off=0.3, min_step_s=0.0), \
+            [1.0, 3.0, 0.5], None
+    if name == "2 stages, none running at t0":
+        return base, Compressor.from_stage_flow(2, 0.14, p_on=0.8, p_off=0.4, min_step_s=10.0,
+                                                start_stages=0), [4.0, 1.0, 0.2], None
+    het = base.replace(cases=(c, dataclasses.replace(c, T_u=4.5), dataclasses.replace(c, b=c.b * 1.1)))
+    return het, Compressor.from_stage_flow(3, 0.1, p_on=1.2, p_off=0.5, min_step_s=45.0), \
+        [0.5, 2.0, 4.0, 0.9], 2
+
+
+@pytest.mark.parametrize("name", ["on-off compressor (K = 1, no timer)",
+                                  "2 stages, none running at t0",
+                                  "3 different cases, 3 stages, 2 running at t0"])
+def test_three_implementations_agree_on_other_racks(name):
+    import refsync
+    base, rack, init, stages = _variant(name)
+    plant = base.with_compressor(rack).validated()
+    ref = simulate_ivp(plant, 3000.0, init, stages=stages)
+    kernel = refsync.simulate(plant, 3000.0, [init], stages=stages, progress=False).events
+    hybrid = events_frame(hybrid_simulate(rack_system(plant, stages=stages),
+                                          rack_initial_state(plant, init), 3000.0))
+    assert len(ref) > 50
+    for ev in (kernel, hybrid):
+        assert len(ev) == len(ref)
+        for col in ("case", "valve", "stages"):
+            np.testing.assert_array_equal(ev[col].to_numpy(), ref[col].to_numpy())
+        np.testing.assert_allclose(ev["t"], ref["t"], rtol=0, atol=1e-6)
