@@ -141,3 +141,62 @@ def test_stages_argument_and_errors():
 def test_no_rack_no_stages_column():
     res = run(refsync.preset("physical"), 500.0, [0.0, 2.5, 0.8])
     assert "stages" not in res.events and res.final_stages is None
+
+
+# --- both kernels, with noise --------------------------------------------------------------
+
+def grown_rack_plant(N):
+    """The physical plant grown to N cases with a 4-stage rack scaled like the manifold."""
+    plant = refsync.preset("physical", n_cases=N)
+    scale = plant.alpha / 0.056
+    rack = Compressor(stages=4, alpha_stage=plant.alpha / 4, beta_0=0.2 / 23 * scale,
+                      beta_stage=-0.07 * 0.4 / 23 * scale, p_on=1.0, p_off=0.6,
+                      min_step_s=30, start_stages=2)
+    return plant.replace(compressor=rack)
+
+
+@pytest.mark.parametrize("N,eps,t_end", [(2, 0.1, 20000.0), (2, 0.0, 20000.0), (12, 0.1, 8000.0)])
+def test_dense_and_queue_kernels_agree_with_a_rack(N, eps, t_end):
+    plant = rack_plant() if N == 2 else grown_rack_plant(N)
+    from refsync.benchmarking import spread_start
+    init = [0.0, 2.5, 0.8] if N == 2 else spread_start(plant)
+    kw = dict(noise=NoiseSpec(epsilon=eps), n=3, seed=11)
+    dense = run(plant, t_end, init, "dense", **kw)
+    assert S.LAST_KERNEL_STATS["kernel"] == "dense"
+    queue = run(plant, t_end, init, "auto", **kw)
+    assert S.LAST_KERNEL_STATS["kernel"] == "queue"
+    a, b = dense.events, queue.events
+    assert (a["case"] == 0).sum() > 20 and (a["case"] > 0).sum() > 20
+    assert len(a) == len(b)
+    for c in ("trajectory", "j", "case", "valve", "stages"):
+        np.testing.assert_array_equal(a[c].to_numpy(), b[c].to_numpy(), err_msg=c)
+    np.testing.assert_allclose(a["t"].to_numpy(), b["t"].to_numpy(), rtol=0, atol=1e-9)
+    cols = [f"T_{i}" for i in range(1, N + 1)] + ["P"]
+    np.testing.assert_allclose(a[cols].to_numpy(), b[cols].to_numpy(), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(dense.final_stages, queue.final_stages)
+    np.testing.assert_allclose(dense.final, queue.final, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("kernel", ["dense", "auto"])
+def test_chunked_run_equals_one_call_with_a_rack(kernel):
+    """The timer and the stage count survive the driver's buffer flushes (the kernel returns
+    and resumes): the dense kernel resumes bit for bit; the event-queue kernel rebuilds its
+    lazy states at each call, so its times agree to rounding."""
+    plant = rack_plant()
+    kw = dict(noise=NoiseSpec(epsilon=0.1), n=2, seed=5)
+    one = run(plant, 6000.0, [0.0, 2.5, 0.8], kernel, **kw)
+    old = S.EVENTS_PER_CALL
+    S.EVENTS_PER_CALL = 7   # forces many buffer-full returns
+    try:
+        many = run(plant, 6000.0, [0.0, 2.5, 0.8], kernel, **kw)
+    finally:
+        S.EVENTS_PER_CALL = old
+    assert len(one.events) == len(many.events) > 100
+    ints = ["trajectory", "j", "case", "valve", "stages"]
+    np.testing.assert_array_equal(one.events[ints].to_numpy(), many.events[ints].to_numpy())
+    reals = ["t", "T_1", "T_2", "P"]
+    if kernel == "dense":
+        np.testing.assert_array_equal(one.events[reals].to_numpy(), many.events[reals].to_numpy())
+    else:
+        np.testing.assert_allclose(one.events[reals].to_numpy(), many.events[reals].to_numpy(),
+                                   rtol=0, atol=1e-9)

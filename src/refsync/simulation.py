@@ -45,7 +45,7 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False) -> b
     return method == K.METHOD_EXACT and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0))
 
 
-QUEUE_RACK = False  # whether the event-queue kernel runs plants with a rack
+QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack
 
 
 def _record_kernel_stats(use_queue: bool, qstats) -> None:

@@ -49,11 +49,13 @@ from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
                        record_event, samples_before)
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
-                     CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STATUS, NOISE_LEV,
+                     CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
+                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, NOISE_LEV, RACK_CASE,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
                      STAGE_ALPHA, STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
+from .rack import m_pressure, mode_coeffs, open_cross_lin, rack_next, temp_open_lin
 from .heap import heap_pop, heap_push, heapify
 
 INF = math.inf
@@ -99,6 +101,14 @@ def _open_lb(T, tq, k, g, f, L, Pa, Pb):
     if s == INF:
         return INF
     return tq + s - (LB_ABS + LB_REL * (s + abs(tq)))
+
+
+@njit(cache=True)
+def _acc_advance(Y, k, Pc, A, B, alpha, s):
+    """The accumulator Y_G (dY/dt = -k Y + P - P_c) s seconds on in the mode (A, B, alpha)."""
+    if alpha == 0.0:
+        return temp_open_lin(Y, k, 1.0, -Pc, B, A, s)
+    return open_state(Y, k, 1.0, -Pc, A, B, alpha, s)[0]
 
 
 @njit(cache=True)
@@ -149,8 +159,16 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     Tl = np.ascontiguousarray(cs[:, CASE_TL])
     Tu = np.ascontiguousarray(cs[:, CASE_TU])
     eps = np.ascontiguousarray(cs[:, CASE_EPS])
-    alpha = stages[0, STAGE_ALPHA]
-    beta = stages[0, STAGE_BETA]
+    K = stages.shape[0] - 1
+    has_rack = K >= 1
+    p_on = control[CTRL_P_ON]
+    p_off = control[CTRL_P_OFF]
+    min_step = control[CTRL_MIN_STEP]
+    stage = counts[r, CNT_STAGES]
+    timer = clock_state[r, CLK_TIMER]
+    alpha = stages[stage, STAGE_ALPHA]
+    beta = stages[stage, STAGE_BETA]
+    alpha_max = stages[K, STAGE_ALPHA]
     lev = noise[r, NOISE_LEV]
     N = valve.shape[1]
     G = kg.shape[0]
@@ -197,10 +215,18 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         mmax = max(mmax, m[q])
         if Vr[q]:
             msum += m[q]
-    # P stays in [Pg_lo, Pg_hi]: every mode's Pinf lies in [beta, beta + sum m] / alpha.
-    Pg_lo = min(Pn, beta / alpha)
-    Pg_hi = max(Pn, (beta + msum_all) / alpha)
-    w = BAND_STEPS * mmax / alpha
+    # P stays in [Pg_lo, Pg_hi]: every mode's Pinf lies in [beta, beta + sum m] / alpha. With a
+    # rack these only cap the band's margin (the band always holds the step's pressures).
+    if has_rack:
+        Pg_lo = min(Pn, p_off)
+        Pg_hi = max(Pn, p_on)
+        for st in range(1, K + 1):
+            Pg_lo = min(Pg_lo, stages[st, STAGE_BETA] / stages[st, STAGE_ALPHA])
+            Pg_hi = max(Pg_hi, (stages[st, STAGE_BETA] + msum_all) / stages[st, STAGE_ALPHA])
+    else:
+        Pg_lo = min(Pn, beta / alpha)
+        Pg_hi = max(Pn, (beta + msum_all) / alpha)
+    w = BAND_STEPS * mmax / alpha_max
     if not w > 0.0:
         w = 1e-3 * (Pg_hi - Pg_lo) + 1e-12
 
@@ -229,8 +255,19 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     zero_steps = 0
     nref = 0
     while t_now < t_stop:
-        Pinf = (beta + msum) / alpha
-        dP = Pn - Pinf
+        # The mode: P(s) = Pinf + dP exp(-alpha s), or Pn + Pinf s where alpha = 0 (no stage
+        # running; kernels/rack.py).
+        alpha = stages[stage, STAGE_ALPHA]
+        Pinf, dP = mode_coeffs(Pn, alpha, stages[stage, STAGE_BETA] + msum)
+        s_rack = INF
+        rack_dir = 0
+        if has_rack:
+            s_rack, rack_dir = rack_next(stage, K, timer, Pinf, dP, alpha, p_on, p_off,
+                                         min_step)
+        # The pressure the mode heads for within this step (the band must hold the way there).
+        P_target = Pinf
+        if alpha == 0.0:
+            P_target = Pn + Pinf * min(s_rack, t_stop - t_now)
         band_checked = False
         if need_reset:
             # Recentre the band on [P now, Pinf] and re-bound every open valve from its
@@ -245,8 +282,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 if Vr[q]:
                     xs[q] = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y, group,
                                        Pcg, a, b, k, g, f)
-            lo = min(Pn, Pinf)
-            hi = max(Pn, Pinf)
+            lo = min(Pn, P_target)
+            hi = max(Pn, P_target)
             Pa = min(max(lo - w, Pg_lo), lo)
             Pb = max(min(hi + w, Pg_hi), hi)
             for p in range(nact):
@@ -273,9 +310,10 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         if nc > 0:
             q = ci[0]
             s_best = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
+        s_thr = min(s_best, s_rack)  # no valve after this needs refining now
         while no > 0:
-            tol_b = max(TIE_ATOL, TIE_RTOL * s_best) if s_best < INF else 0.0
-            if okk[0] > t_now + (tc + s_best + tol_b) + KEY_SLACK * (abs(t_now) + 1.0):
+            tol_b = max(TIE_ATOL, TIE_RTOL * s_thr) if s_thr < INF else 0.0
+            if okk[0] > t_now + (tc + s_thr + tol_b) + KEY_SLACK * (abs(t_now) + 1.0):
                 break
             q, no = heap_pop(okk, oi, no)
             gq = group[q]
@@ -286,10 +324,13 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             Tref[q] = Tq
             Yref[q] = Y[gq]
             # The crossing found in an earlier mode is an excellent first guess in this one.
-            sg = open_cross_guess(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0,
-                                  tx[q] - (t_now + tc))
-            if sg == -1.0:
-                sg = open_cross(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0, 0.0)
+            if alpha == 0.0:
+                sg = open_cross_lin(Tq, k[q], g[q], f[q], Pn, Pinf, Lv[q], -1.0, 0.0)
+            else:
+                sg = open_cross_guess(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0,
+                                      tx[q] - (t_now + tc))
+                if sg == -1.0:
+                    sg = open_cross(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0, 0.0)
             sx[q] = sg
             tx[q] = t_now + (tc + sg)
             lbv[q] = _open_lb(Tq, t_now + tc, k[q], g[q], f[q], Lv[q], Pa, Pb)
@@ -299,6 +340,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             qstats[r, 0] += 1
             if sx[q] < s_best:
                 s_best = sx[q]
+                if s_best < s_thr:
+                    s_thr = s_best
         for p in range(nref):
             q = refl[p]
             gq = group[q]
@@ -313,12 +356,23 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
 
         step = s_best
         switching = True
-        if t_now + s_best > t_stop:
+        rack_fires = False
+        if has_rack and s_rack < INF:
+            tol_r = max(TIE_ATOL, TIE_RTOL * min(s_rack, s_best))
+            if s_rack + tol_r < s_best:
+                # A stage change before any switching: a step to it alone.
+                step = s_rack
+                switching = False
+                rack_fires = True
+            elif s_rack - s_best <= tol_r:
+                rack_fires = True  # at the same instant as the switchings, and first
+        if t_now + step > t_stop:
             step = t_stop - t_now
             switching = False
-        if not band_checked and not (Pa <= Pinf <= Pb):
+            rack_fires = False
+        if not band_checked and not (alpha > 0.0 and Pa <= Pinf <= Pb):
             # P moves monotonically to Pinf: it stays in the band over the step iff its end does.
-            Pe = Pinf if step == INF else Pinf + dP * math.exp(-alpha * step)
+            Pe = Pinf if step == INF else m_pressure(Pinf, dP, alpha, step)
             tolP = 1e-12 * (abs(Pa) + abs(Pb))
             if Pe < Pa - tolP or Pe > Pb + tolP:
                 need_reset = True
@@ -328,7 +382,14 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
                 step = t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now
                 switching = False
+                rack_fires = False
                 counts[r, CNT_STATUS] = BUFFER_FULL
+        if rack_fires and not switching and record_events and ev_count[r] + 1 > ev_cap:
+            for p in range(nref):
+                no = heap_push(okk, oi, no, lbv[refl[p]], refl[p])
+            nref = 0
+            counts[r, CNT_STATUS] = BUFFER_FULL
+            break
 
         ncand = 0
         if switching:
@@ -373,7 +434,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 cand[p2 + 1] = q
             for p in range(nhold):
                 nc = heap_push(ck, ci, nc, holdk[p], hold[p])
-            full = record_events and ev_count[r] + ncand > ev_cap
+            full = record_events and ev_count[r] + ncand + (1 if rack_fires else 0) > ev_cap
             if step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
                 counts[r, CNT_STATUS] = ZENO
                 full = True
@@ -402,13 +463,13 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 s = tau - t_now
                 for p in range(nact):
                     gq = act[p]
-                    Yt[gq] = open_state(Y[gq], kg[gq], 1.0, -Pcg[gq], Pinf, dP, alpha, s)[0]
+                    Yt[gq] = _acc_advance(Y[gq], kg[gq], Pcg[gq], Pinf, dP, alpha, s)
                 c = sm_count[r]
                 for q in range(N):
                     sm_x[r, c, q] = _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Yt,
                                                group, Pcg, a, b, k, g, f)
                     sm_v[r, c, q] = Vr[q]
-                sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
+                sm_x[r, c, N] = m_pressure(Pinf, dP, alpha, s)
                 sm_count[r] = c + 1
                 counts[r, CNT_KSAMPLE] += 1
 
@@ -416,8 +477,10 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         if step > 0.0:
             for p in range(nact):
                 gq = act[p]
-                Y[gq] = open_state(Y[gq], kg[gq], 1.0, -Pcg[gq], Pinf, dP, alpha, step)[0]
-            Pn = Pinf + dP * math.exp(-alpha * step)
+                Y[gq] = _acc_advance(Y[gq], kg[gq], Pcg[gq], Pinf, dP, alpha, step)
+            Pn = m_pressure(Pinf, dP, alpha, step)
+        if has_rack:
+            timer += step
         if not switching:
             # Stored states keep their own times; only the clock moves.
             for p in range(nref):
@@ -426,6 +489,20 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             t_new = t_stop if step == t_stop - t_now else t_now + step
             tc += step - (t_new - t_now)  # exact: t_new and t_now are close
             t_now = t_new
+            if rack_fires:
+                # A stage change alone: x is continuous, the mode (alpha, beta) changes; the
+                # valves' lower bounds hold while P stays in the band (checked each step).
+                stage += rack_dir
+                timer = 0.0
+                counts[r, CNT_J] += 1
+                if record_events:
+                    if record_states:
+                        for q in range(N):
+                            xs[q] = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y,
+                                               group, Pcg, a, b, k, g, f)
+                    record_event(r, t_now, counts[r, CNT_J], RACK_CASE,
+                                 1 if rack_dir > 0 else 0, stage, xs, Pn, record_states,
+                                 ev_real, ev_int, ev_count)
             if counts[r, CNT_STATUS] == BUFFER_FULL:
                 break
             continue
@@ -451,6 +528,14 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         bb = t_new - t_now
         tc += (t_now - (t_new - bb)) + (step - bb)  # TwoSum: the rounding error of t_new
         t_now = t_new
+        if rack_fires:
+            # The rack first at this instant, then the valves in case order.
+            stage += rack_dir
+            timer = 0.0
+            counts[r, CNT_J] += 1
+            if record_events:
+                record_event(r, t_now, counts[r, CNT_J], RACK_CASE, 1 if rack_dir > 0 else 0,
+                             stage, xs, Pn, record_states, ev_real, ev_int, ev_count)
         for p in range(ncand):
             q = cand[p]
             gq = group[q]
@@ -488,7 +573,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 scr[q] = closed_cross_up(xs[q], a[q], b[q], Lv[q])
                 nc = heap_push(ck, ci, nc, t_now + (tc + scr[q]), q)
             if record_events:
-                record_event(r, t_now, counts[r, CNT_J], q, Vr[q], 0, xs, Pn, record_states,
+                record_event(r, t_now, counts[r, CNT_J], q, Vr[q], stage, xs, Pn, record_states,
                              ev_real, ev_int, ev_count)
         if msum < 0.0:  # rounding of the running sum when all valves close
             msum = 0.0
@@ -508,6 +593,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                            a, b, k, g, f)
     xr[N] = Pn
     clock_state[r, CLK_T] = t_now
+    clock_state[r, CLK_TIMER] = timer
+    counts[r, CNT_STAGES] = stage
     if t_now >= t_end:
         counts[r, CNT_STATUS] = FINISHED
 
