@@ -10,6 +10,12 @@ Rates, not pass/fail.
     python benchmarks/bench_kernel.py                 # the full table (about a minute)
     python benchmarks/bench_kernel.py --quick         # t_end = 1e5 s, for development
     python benchmarks/bench_kernel.py --json out.json # also write the rows as JSON
+    python benchmarks/bench_kernel.py --rack-only     # only the compressor-rack lines
+
+The last lines time a plant with a compressor rack (issue 10): the physical preset on the
+4-stage rack of docs/compressor.md (stage_flow 0.07 m^3/s, p_on 1.0, p_off 0.6 bar,
+min_step_s 30), eps = 0.1, distance clock, with the event-queue kernel and the dense one;
+stage changes count as events.
 """
 from __future__ import annotations
 
@@ -21,7 +27,9 @@ import platform
 import numba
 
 import refsync
+import refsync.simulation as S
 from refsync.benchmarking import run_bench
+from refsync.model.compressor import Compressor
 from refsync.noise.thickening import NoiseSpec
 
 CLOCKS = ("distance", "arclength", "time")
@@ -59,6 +67,41 @@ def machine() -> str:
             f"load average {load:.2f} at start")
 
 
+def rack_plant():
+    """The physical preset on the issue's 4-stage rack (Table 1: V_suc drho = 23, a_rho = 4.6,
+    b_rho = 0.4, m_r,const = 0.2 kg/s; 0.07 m^3/s per stage)."""
+    rack = Compressor(stages=4, alpha_stage=0.07 * 4.6 / 23, beta_0=0.2 / 23,
+                      beta_stage=-0.07 * 0.4 / 23, p_on=1.0, p_off=0.6, min_step_s=30,
+                      start_stages=4)
+    return refsync.preset("physical").replace(compressor=rack)
+
+
+def rack_rows(repeat, t_end=1e5, n=100):
+    """Events/s with a compressor rack, both kernels, 1 thread (the kernels take turns)."""
+    plant = rack_plant()
+    print(f"# compressor rack: physical preset on a 4-stage rack, eps = 0.1, distance clock, "
+          f"{n} trajectories over [0, {t_end:g}] s, 1 thread, stage changes counted as events")
+    rows = []
+    runs = {"auto": [], "dense": []}
+    old = S.KERNEL
+    try:
+        for _ in range(repeat):
+            for kernel in runs:
+                S.KERNEL = kernel
+                runs[kernel].append(run_bench(plant, NoiseSpec(epsilon=0.1), n=n, t_end=t_end,
+                                              threads=1))
+    finally:
+        S.KERNEL = old
+    for kernel, rs in runs.items():
+        r = min(rs, key=lambda x: x["seconds"])
+        r["workload"] = "rack"
+        rows.append(r)
+        print(f"rack, {r['kernel']:>5s} kernel: {r['events']} events in {r['seconds']:.4f} s "
+              f"({r['events_per_second']:.3g} events/s), compile {rs[0]['compile_seconds']:.2f} s",
+              flush=True)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="t_end = 1e5 s instead of 1e6 s")
@@ -66,7 +109,14 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3,
                     help="timed runs per row (the fastest is kept)")
     ap.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    ap.add_argument("--rack-only", action="store_true", help="only the compressor-rack lines")
     args = ap.parse_args(argv)
+    if args.rack_only:
+        rows = rack_rows(args.repeat, t_end=1e4 if args.quick else 1e5)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(rows, fh, indent=1)
+        return
     t_end = 1e5 if args.quick else 1e6
     threads = [int(x) for x in args.threads.split(",") if int(x) <= numba.config.NUMBA_NUM_THREADS]
     plant = refsync.preset("paper")
@@ -113,6 +163,8 @@ def main(argv=None):
         print(f"{what:28s}: {r['events']} events in {r['seconds']:.4f} s "
               f"({r['events_per_second']:.3g} events/s), compile {r['compile_seconds']:.2f} s",
               flush=True)
+    print()
+    rows += rack_rows(args.repeat, t_end=1e4 if args.quick else 1e5)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1)

@@ -200,3 +200,26 @@ def test_chunked_run_equals_one_call_with_a_rack(kernel):
     else:
         np.testing.assert_allclose(one.events[reals].to_numpy(), many.events[reals].to_numpy(),
                                    rtol=0, atol=1e-9)
+
+
+def test_sync_measures_skip_the_rack_rows():
+    """Cooling episodes of a run with a rack: stage changes change no valve; those inside an
+    episode count in its peak, those between episodes belong to none."""
+    from refsync.analysis.sync import cooling_episodes, pair_open_share
+    res = run(rack_plant(), 5000.0, [0.0, 2.5, 0.8])
+    ev = res.events
+    valves = ev[ev["case"] > 0]
+    ep = cooling_episodes(ev, 2, init_valves=[0, 0])
+    ep_v = cooling_episodes(valves.drop(columns="stages"), 2, init_valves=[0, 0])
+    assert len(ep) == len(ep_v) > 10
+    np.testing.assert_array_equal(ep["start_s"], ep_v["start_s"])
+    np.testing.assert_array_equal(ep["end_s"], ep_v["end_s"])
+    np.testing.assert_array_equal(ep["n_opened"], ep_v["n_opened"])
+    assert (ep["peak_P"].to_numpy() >= ep_v["peak_P"].to_numpy()).all()
+    # the peak is the largest P at the events inside the episode, stage changes included
+    for row in ep.itertuples():
+        inside = ev[(ev["t"] >= row.start_s) & (ev["t"] <= row.end_s)]
+        assert row.peak_P == inside["P"].max()
+    np.testing.assert_array_equal(pair_open_share(ev, 2, 5000.0, init_valves=[0, 0]),
+                                  pair_open_share(valves.drop(columns="stages"), 2, 5000.0,
+                                                  init_valves=[0, 0]))

@@ -306,6 +306,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         "init_valves": d0.tolist() if d0.shape[0] == 1 else "per trajectory",
     }
     if has_rack:
+        provenance["compressor"] = plant.compressor.to_dict()
         provenance["init_stages"] = (int(start_stages[0]) if (start_stages == start_stages[0]).all()
                                      else "per trajectory")
     if samples is not None:

@@ -61,6 +61,16 @@ EPISODE_COLUMNS = ["trajectory", "start_s", "end_s", "peak_P", "peak_t", "P_star
                    "n_opened", "n_open_max", "complete", "initial"]
 
 
+def _valve_step(events: pd.DataFrame) -> np.ndarray:
+    """+1 for a valve opening, -1 for a closing, 0 for a compressor stage change (the rows
+    with ``case = 0`` of a plant with a rack: they change no valve, but their P counts in
+    the episode peaks, since P is monotone between any two events)."""
+    step = np.where(events["valve"].to_numpy() == 1, 1, -1).astype(np.int64)
+    if "stages" in events.columns:
+        step[events["case"].to_numpy() == 0] = 0
+    return step
+
+
 def _n_cases(events: pd.DataFrame, n_cases) -> int:
     if n_cases is not None:
         return int(n_cases)
@@ -78,7 +88,8 @@ def _initial_valves(events: pd.DataFrame, n_traj: int, N: int, init_valves) -> n
         return np.broadcast_to(d, (n_traj, N)).copy()
     d = np.zeros((n_traj, N), dtype=np.int64)
     if len(events):
-        first = events.drop_duplicates(["trajectory", "case"], keep="first")
+        valves = events[events["case"].to_numpy() > 0] if "stages" in events.columns else events
+        first = valves.drop_duplicates(["trajectory", "case"], keep="first")
         tr = first["trajectory"].to_numpy()
         ok = tr < n_traj
         d[tr[ok], first["case"].to_numpy()[ok] - 1] = 1 - first["valve"].to_numpy()[ok]
@@ -95,7 +106,7 @@ def _open_counts(events: pd.DataFrame, n_traj: int, N: int, init_valves):
     """Arrays of the sorted events and the number of open valves after each event."""
     ev = events.sort_values(["trajectory", "j"], kind="stable") if len(events) else events
     tr = ev["trajectory"].to_numpy(np.int64)
-    step = np.where(ev["valve"].to_numpy() == 1, 1, -1).astype(np.int64)
+    step = _valve_step(ev)
     d0 = _initial_valves(ev, n_traj, N, init_valves)
     n0 = d0.sum(axis=1)
     csum = np.cumsum(step)
@@ -142,10 +153,15 @@ def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
         raise InputError("events: the table has no column 'P'; allowed: an event table with "
                          "the states (simulate with record_states=True)")
     ev, tr, n_open, n0, first = _open_counts(events, n_traj, N, init_valves)
+    vstep = _valve_step(ev)
+    if "stages" in ev.columns:
+        # Stage changes while every valve is closed lie outside the episodes.
+        keep = ~((vstep == 0) & (n_open == 0))
+        ev, tr, n_open, first, vstep = ev[keep], tr[keep], n_open[keep], first[keep], vstep[keep]
     t = ev["t"].to_numpy(float)
     P = ev["P"].to_numpy(float)
-    opening = ev["valve"].to_numpy() == 1
-    n_before = n_open - np.where(opening, 1, -1)
+    opening = vstep == 1
+    n_before = n_open - vstep
     # An episode starts at an opening made while all valves were closed, or at a trajectory's
     # first event when valves were already open at t0.
     start = (opening & (n_before == 0)) | (first & (n0[tr] > 0))

@@ -90,10 +90,17 @@ class SimulationResult:
                  f"per trajectory), kernel {self.kernel_seconds:.3f} s"]
         if len(self.events):
             ev = self.events
+            if "stages" in ev:
+                rack = ev[ev["case"] == 0]
+                starts = int((rack["valve"] == 1).sum())
+                lines.append(f"  compressor: {starts} stage starts, {len(rack) - starts} stops; "
+                             f"stages running at t_end: {self.final_stages.tolist()[:8]}"
+                             + (" ..." if self.n_trajectories > 8 else ""))
+                ev = ev[ev["case"] > 0]
             opens = ev[ev["valve"] == 1]
             lines.append(f"  valve openings: {len(opens)}, closings: {len(ev) - len(opens)}; "
                          f"P at switchings in [{ev['P'].min():.3f}, {ev['P'].max():.3f}] bar"
-                         if "P" in ev else "")
+                         if "P" in ev and len(ev) else "")
         fin = self.final[0]
         lines.append("  final state of trajectory 0: " +
                      ", ".join(f"T_{i + 1}={x:.4f}" for i, x in enumerate(fin[:-1])) +
