@@ -45,7 +45,7 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False) -> b
     return method == K.METHOD_EXACT and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0))
 
 
-QUEUE_RACK = False  # whether the event-queue kernel runs plants with a rack
+QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack
 
 
 def _record_kernel_stats(use_queue: bool, qstats) -> None:
@@ -306,6 +306,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         "init_valves": d0.tolist() if d0.shape[0] == 1 else "per trajectory",
     }
     if has_rack:
+        provenance["compressor"] = plant.compressor.to_dict()
         provenance["init_stages"] = (int(start_stages[0]) if (start_stages == start_stages[0]).all()
                                      else "per trajectory")
     if samples is not None:
