@@ -55,7 +55,7 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      STAGE_ALPHA, STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
-from .rack import m_pressure, mode_coeffs, open_cross_lin, rack_next, temp_open_lin
+from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
 from .heap import heap_pop, heap_push, heapify
 
 INF = math.inf
@@ -104,9 +104,10 @@ def _open_lb(T, tq, k, g, f, L, Pa, Pb):
 
 
 @njit(cache=True)
-def _acc_advance(Y, k, Pc, A, B, alpha, s):
-    """The accumulator Y_G (dY/dt = -k Y + P - P_c) s seconds on in the mode (A, B, alpha)."""
-    if alpha == 0.0:
+def _acc_advance(Y, k, Pc, A, B, alpha, s, lin):
+    """The accumulator Y_G (dY/dt = -k Y + P - P_c) s seconds on in the mode (A, B, alpha);
+    ``lin``: alpha = 0 (kernels/rack.py)."""
+    if lin:
         return temp_open_lin(Y, k, 1.0, -Pc, B, A, s)
     return open_state(Y, k, 1.0, -Pc, A, B, alpha, s)[0]
 
@@ -257,16 +258,21 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     while t_now < t_stop:
         # The mode: P(s) = Pinf + dP exp(-alpha s), or Pn + Pinf s where alpha = 0 (no stage
         # running; kernels/rack.py).
-        alpha = stages[stage, STAGE_ALPHA]
-        Pinf, dP = mode_coeffs(Pn, alpha, stages[stage, STAGE_BETA] + msum)
         s_rack = INF
         rack_dir = 0
         if has_rack:
+            alpha = stages[stage, STAGE_ALPHA]
+            Pinf, dP = mode_coeffs(Pn, alpha, stages[stage, STAGE_BETA] + msum)
             s_rack, rack_dir = rack_next(stage, K, timer, Pinf, dP, alpha, p_on, p_off,
                                          min_step)
+            lin = alpha == 0.0
+        else:
+            Pinf = (beta + msum) / alpha
+            dP = Pn - Pinf
+            lin = False
         # The pressure the mode heads for within this step (the band must hold the way there).
         P_target = Pinf
-        if alpha == 0.0:
+        if lin:
             P_target = Pn + Pinf * min(s_rack, t_stop - t_now)
         band_checked = False
         if need_reset:
@@ -324,7 +330,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             Tref[q] = Tq
             Yref[q] = Y[gq]
             # The crossing found in an earlier mode is an excellent first guess in this one.
-            if alpha == 0.0:
+            if lin:
                 sg = open_cross_lin(Tq, k[q], g[q], f[q], Pn, Pinf, Lv[q], -1.0, 0.0)
             else:
                 sg = open_cross_guess(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0,
@@ -370,9 +376,12 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             step = t_stop - t_now
             switching = False
             rack_fires = False
-        if not band_checked and not (alpha > 0.0 and Pa <= Pinf <= Pb):
+        if not band_checked and (lin or not (Pa <= Pinf <= Pb)):
             # P moves monotonically to Pinf: it stays in the band over the step iff its end does.
-            Pe = Pinf if step == INF else m_pressure(Pinf, dP, alpha, step)
+            if lin:
+                Pe = Pn + Pinf * step
+            else:
+                Pe = Pinf if step == INF else Pinf + dP * math.exp(-alpha * step)
             tolP = 1e-12 * (abs(Pa) + abs(Pb))
             if Pe < Pa - tolP or Pe > Pb + tolP:
                 need_reset = True
@@ -463,13 +472,13 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 s = tau - t_now
                 for p in range(nact):
                     gq = act[p]
-                    Yt[gq] = _acc_advance(Y[gq], kg[gq], Pcg[gq], Pinf, dP, alpha, s)
+                    Yt[gq] = _acc_advance(Y[gq], kg[gq], Pcg[gq], Pinf, dP, alpha, s, lin)
                 c = sm_count[r]
                 for q in range(N):
                     sm_x[r, c, q] = _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Yt,
                                                group, Pcg, a, b, k, g, f)
                     sm_v[r, c, q] = Vr[q]
-                sm_x[r, c, N] = m_pressure(Pinf, dP, alpha, s)
+                sm_x[r, c, N] = Pn + Pinf * s if lin else Pinf + dP * math.exp(-alpha * s)
                 sm_count[r] = c + 1
                 counts[r, CNT_KSAMPLE] += 1
 
@@ -477,8 +486,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         if step > 0.0:
             for p in range(nact):
                 gq = act[p]
-                Y[gq] = _acc_advance(Y[gq], kg[gq], Pcg[gq], Pinf, dP, alpha, step)
-            Pn = m_pressure(Pinf, dP, alpha, step)
+                Y[gq] = _acc_advance(Y[gq], kg[gq], Pcg[gq], Pinf, dP, alpha, step, lin)
+            Pn = Pn + Pinf * step if lin else Pinf + dP * math.exp(-alpha * step)
         if has_rack:
             timer += step
         if not switching:
