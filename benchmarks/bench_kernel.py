@@ -80,23 +80,27 @@ def rack_rows(repeat, t_end=1e5, n=100):
     """Events/s with a compressor rack, both kernels, 1 thread (the kernels take turns)."""
     plant = rack_plant()
     print(f"# compressor rack: physical preset on a 4-stage rack, eps = 0.1, distance clock, "
-          f"{n} trajectories over [0, {t_end:g}] s, 1 thread, stage changes counted as events")
+          f"{n} trajectories over [0, {t_end:g}] s, 1 thread, stage changes counted as events; "
+          "and the same plant without the rack (fixed capacity) for comparison")
     rows = []
-    runs = {"auto": [], "dense": []}
+    cases = {("rack", "auto"): plant, ("rack", "dense"): plant,
+             ("no rack", "auto"): plant.replace(compressor=None),
+             ("no rack", "dense"): plant.replace(compressor=None)}
+    runs = {key: [] for key in cases}
     old = S.KERNEL
     try:
         for _ in range(repeat):
-            for kernel in runs:
-                S.KERNEL = kernel
-                runs[kernel].append(run_bench(plant, NoiseSpec(epsilon=0.1), n=n, t_end=t_end,
-                                              threads=1))
+            for key, p in cases.items():
+                S.KERNEL = key[1]
+                runs[key].append(run_bench(p, NoiseSpec(epsilon=0.1), n=n, t_end=t_end,
+                                           threads=1))
     finally:
         S.KERNEL = old
-    for kernel, rs in runs.items():
+    for (what, _), rs in runs.items():
         r = min(rs, key=lambda x: x["seconds"])
-        r["workload"] = "rack"
+        r["workload"] = what
         rows.append(r)
-        print(f"rack, {r['kernel']:>5s} kernel: {r['events']} events in {r['seconds']:.4f} s "
+        print(f"{what:7s}, {r['kernel']:>5s} kernel: {r['events']} events in {r['seconds']:.4f} s "
               f"({r['events_per_second']:.3g} events/s), compile {rs[0]['compile_seconds']:.2f} s",
               flush=True)
     return rows
