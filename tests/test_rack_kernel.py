@@ -117,6 +117,23 @@ def test_done_when_run_matches_independent_loop(reference, kernel):
     assert (ev["j"].to_numpy() == np.arange(1, len(ev) + 1)).all()  # j counts every jump
     assert res.final_stages.tolist() == [int(reference[-1, 3])]
     assert set(np.unique(ev["stages"])) <= set(range(5)) and 0 in set(ev["stages"])
+    # open valves with no stage running: the alpha = 0 closed forms are exercised
+    assert ((ev["case"] > 0) & (ev["valve"] == 1) & (ev["stages"] == 0)).any()
+
+
+@pytest.mark.parametrize("kernel", ["dense", "auto"])
+def test_simultaneous_stage_change_and_switching(kernel):
+    """At t0 a start is due (P = 1.2 >= p_on, no change yet) and case 1 starts at its cut-in
+    temperature: the rack comes first, then the valve, both at t0, one jump each."""
+    plant = refsync.preset("physical").replace(compressor=RACK.replace(start_stages=2))
+    res = run(plant, 100.0, [5.0, 2.5, 1.2], kernel)
+    ev = res.events
+    assert ev["t"].iloc[0] == 0.0 and ev["t"].iloc[1] == 0.0
+    assert ev[["j", "case", "valve", "stages"]].iloc[:2].to_numpy().tolist() == [[1, 0, 1, 3],
+                                                                                 [2, 1, 1, 3]]
+    # the next start waits for the timer: not before min_step_s
+    later = ev[(ev["case"] == 0) & (ev["t"] > 0)]
+    assert len(later) == 0 or later["t"].iloc[0] >= 30.0
 
 
 # --- API ---------------------------------------------------------------------------------
@@ -223,3 +240,37 @@ def test_sync_measures_skip_the_rack_rows():
     np.testing.assert_array_equal(pair_open_share(ev, 2, 5000.0, init_valves=[0, 0]),
                                   pair_open_share(valves.drop(columns="stages"), 2, 5000.0,
                                                   init_valves=[0, 0]))
+
+
+@pytest.mark.parametrize("clock", ["distance", "time", "arclength"])
+def test_controller_semantics_in_the_event_table(clock):
+    """Every stage change is a crossing of p_on (start) / p_off (stop) after the timer ran
+    out, or the timer's expiry with the condition holding; every valve switching lies in the
+    eps-neighbourhood of its facet. With noise on every clock (the dense kernel for time and
+    arclength)."""
+    eps = 0.2
+    res = run(rack_plant(), 3000.0, [0.0, 2.5, 0.8], noise=NoiseSpec(epsilon=eps, clock=clock),
+              seed=3)
+    ev = res.events
+    rack = ev[ev["case"] == 0]
+    assert len(rack) > 20
+    t_last = -math.inf
+    stages = RACK.start_stages
+    for row in rack.itertuples():
+        start = row.valve == 1
+        assert row.stages == stages + (1 if start else -1)
+        level = RACK.p_on if start else RACK.p_off
+        at_crossing = abs(row.P - level) <= 1e-9
+        at_expiry = abs(row.t - (t_last + RACK.min_step_s)) <= 1e-9 and \
+            (row.P >= level - 1e-12 if start else row.P <= level + 1e-12)
+        assert at_crossing or at_expiry, row
+        assert row.t - t_last >= RACK.min_step_s - 1e-9
+        t_last, stages = row.t, row.stages
+    valves = ev[ev["case"] > 0]
+    for i, c in enumerate(rack_plant().cases, start=1):
+        v_i = valves[valves["case"] == i]
+        T = v_i[f"T_{i}"].to_numpy()
+        opened = v_i["valve"].to_numpy() == 1
+        assert (np.abs(T[opened] - c.T_u) <= eps + 1e-9).all()
+        assert (np.abs(T[~opened] - c.T_l) <= eps + 1e-9).all()
+    assert res.final_stages[0] == stages
