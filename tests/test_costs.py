@@ -179,3 +179,13 @@ def test_synchronization_values(rack_plant):
     ev = simulate_ivp(rack_plant, T_END, INIT)
     c = trajectory_costs(rack_plant, ev, INIT, T_END)
     assert c["share_all_open"] < c["duty"] and c["chi"] < 0.9
+
+
+def test_batches_keep_each_trajectory_stream(monkeypatch):
+    """Batched simulation gives the same per-trajectory costs as one batch."""
+    from refsync.analysis import costs as costs_module
+    plant = refsync.preset("paper")
+    one = estimate_costs(plant, NoiseSpec(epsilon=0.1), n=5, t_end=3e3, seed=2)
+    monkeypatch.setattr(costs_module, "BATCH", 2)
+    batched = estimate_costs(plant, NoiseSpec(epsilon=0.1), n=5, t_end=3e3, seed=2)
+    pd.testing.assert_frame_equal(one.per_trajectory, batched.per_trajectory)

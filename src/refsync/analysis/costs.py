@@ -66,6 +66,7 @@ from ..noise.thickening import NoiseSpec
 from ..results.io import json_ready
 from .prevalence import CI_METHODS, confidence_interval
 
+BATCH = 256  # trajectories simulated at once (as refsync.analysis.prevalence)
 DAY_S = 86400.0
 HOUR_S = 3600.0
 PERCENTILE = 0.99
@@ -484,22 +485,26 @@ def estimate_costs(plant: Plant, noise=None, n: int = 10, t_end: float = 1e5, se
     burn_in = v.in_range(burn_in, "argument burn_in", 0.0, t_end, hi_open=True)
     ci_method = v.choice(ci_method, "argument ci_method", CI_METHODS)
     init = default_init(plant) if init is None else list(np.asarray(init, float).reshape(-1))
-    run = simulate(plant, t_end, [init], noise=noise, n=n, seed=seed, threads=threads,
-                   seed_offset=seed_offset, progress=False)
-    if plant.compressor is not None and "stages" not in run.events.columns:
-        from ..errors import SimulationError
-        raise SimulationError("the simulation kernels of this build ignore the compressor "
-                              "rack (no 'stages' in the events); costs of a rack need them")
-    groups = dict(tuple(run.events.groupby("trajectory", sort=True)))
-    empty = run.events.iloc[:0]
-    init_stages = getattr(run, "init_stages", None)
-    rows = [trajectory_costs(plant, groups.get(r, empty), run.init[r], t_end,
-                             init_valves=run.init_valves[r], burn_in=burn_in,
-                             init_stages=None if init_stages is None else int(init_stages[r]))
-            for r in range(n)]
+    rows, prov = [], {}
+    for lo in range(0, n, BATCH):  # bounded event tables; trajectory r keeps its stream
+        m = min(BATCH, n - lo)
+        run = simulate(plant, t_end, [init], noise=noise, n=m, seed=seed, threads=threads,
+                       seed_offset=seed_offset + lo, progress=False)
+        if plant.compressor is not None and "stages" not in run.events.columns:
+            from ..errors import SimulationError
+            raise SimulationError("the simulation kernels of this build ignore the compressor "
+                                  "rack (no 'stages' in the events); costs of a rack need them")
+        groups = dict(tuple(run.events.groupby("trajectory", sort=True)))
+        empty = run.events.iloc[:0]
+        init_stages = getattr(run, "init_stages", None)
+        rows += [trajectory_costs(plant, groups.get(r, empty), run.init[r], t_end,
+                                  init_valves=run.init_valves[r], burn_in=burn_in,
+                                  init_stages=None if init_stages is None else int(init_stages[r]))
+                 for r in range(m)]
+        prov = prov or dict(run.provenance)
+    prov["n"] = n
     values = pd.DataFrame(rows, index=pd.RangeIndex(n, name="trajectory"))
     eps = noise.eps_array(plant)
-    prov = dict(run.provenance)
     return CostsResult(
         epsilon=float(eps[0]) if np.all(eps == eps[0]) else eps.tolist(), per_trajectory=values,
         summary=summarize(values, ci_method, confidence, seed), n=n, t_end=t_end,
