@@ -113,6 +113,14 @@ def plant_from_dict(data: dict, where: str = "config", default_name: str = "conf
     if n != plant.n_cases:
         plant = size_manifold(plant, n, rule=sizing)
 
+    if "compressor" in data:  # the rack sets alpha, beta (all stages running) and the stages
+        if manifold:
+            v.fail(f"{where} [manifold]", sorted(manifold), "either [manifold] or [compressor] "
+                   "(a rack sets alpha and beta per stage)", "given with [compressor]")
+        rack = _compressor(data["compressor"], where, plant,
+                           PhysicalParameters(**phys) if "physical" in data else PhysicalParameters())
+        changes.update(compressor=rack, alpha=rack.alpha(rack.stages), beta=rack.beta(rack.stages))
+
     defaults = data.get("case", {})
     _check_keys(defaults, CASE_KEYS, f"{where} [case]")
     defaults = {k: v.as_float(x, f"{where} key case.{k}") for k, x in defaults.items()}
@@ -127,13 +135,35 @@ def plant_from_dict(data: dict, where: str = "config", default_name: str = "conf
         cases = _draw_cases(cases, dist, f"{where} [distribution]")
 
     plant = dataclasses.replace(plant, cases=tuple(cases), name=name, **changes)
-    if "compressor" in data:
-        if manifold:
-            v.fail(f"{where} [manifold]", sorted(manifold), "either [manifold] or [compressor] "
-                   "(a rack sets alpha and beta per stage)", "given with [compressor]")
-        phys = PhysicalParameters(**phys) if "physical" in data else PhysicalParameters()
-        plant = plant.with_compressor(_compressor(data["compressor"], where, plant, phys))
     return plant.validated(where)
+
+
+def _draw_cases(cases, dist: dict, where: str):
+    _check_keys(dist, ("seed",) + CASE_KEYS, where)
+    seed = v.as_int(dist.get("seed", 0), f"{where} key seed", 0)
+    rng = np.random.default_rng(seed)
+    cases = list(cases)
+    for key in CASE_KEYS:
+        if key not in dist:
+            continue
+        spec = dist[key]
+        src = f"{where} key {key}"
+        if not isinstance(spec, dict) or len(spec) != 1:
+            v.fail(src, spec, "{ uniform = [lo, hi] } or { normal = [mean, sd] }", "malformed")
+        (kind, args), = spec.items()
+        if kind not in ("uniform", "normal") or not isinstance(args, list) or len(args) != 2:
+            v.fail(src, spec, "{ uniform = [lo, hi] } or { normal = [mean, sd] }", "malformed")
+        p, q = (v.as_float(x, src) for x in args)
+        if kind == "uniform":
+            if not p <= q:
+                v.fail(src, args, "lo <= hi", "unsorted")
+            draws = rng.uniform(p, q, size=len(cases))
+        else:
+            if q < 0:
+                v.fail(src, args, "sd >= 0", "negative sd")
+            draws = rng.normal(p, q, size=len(cases))
+        cases = [dataclasses.replace(c, **{key: float(x)}) for c, x in zip(cases, draws)]
+    return cases
 
 
 def _compressor(table, where: str, plant: Plant, phys: PhysicalParameters) -> Compressor:
@@ -178,30 +208,3 @@ def _compressor(table, where: str, plant: Plant, phys: PhysicalParameters) -> Co
                           start_stages=start, **c)
     return rack.validated(f"{where} key compressor", sep=".")
 
-
-def _draw_cases(cases, dist: dict, where: str):
-    _check_keys(dist, ("seed",) + CASE_KEYS, where)
-    seed = v.as_int(dist.get("seed", 0), f"{where} key seed", 0)
-    rng = np.random.default_rng(seed)
-    cases = list(cases)
-    for key in CASE_KEYS:
-        if key not in dist:
-            continue
-        spec = dist[key]
-        src = f"{where} key {key}"
-        if not isinstance(spec, dict) or len(spec) != 1:
-            v.fail(src, spec, "{ uniform = [lo, hi] } or { normal = [mean, sd] }", "malformed")
-        (kind, args), = spec.items()
-        if kind not in ("uniform", "normal") or not isinstance(args, list) or len(args) != 2:
-            v.fail(src, spec, "{ uniform = [lo, hi] } or { normal = [mean, sd] }", "malformed")
-        p, q = (v.as_float(x, src) for x in args)
-        if kind == "uniform":
-            if not p <= q:
-                v.fail(src, args, "lo <= hi", "unsorted")
-            draws = rng.uniform(p, q, size=len(cases))
-        else:
-            if q < 0:
-                v.fail(src, args, "sd >= 0", "negative sd")
-            draws = rng.normal(p, q, size=len(cases))
-        cases = [dataclasses.replace(c, **{key: float(x)}) for c, x in zip(cases, draws)]
-    return cases

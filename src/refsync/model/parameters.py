@@ -181,17 +181,14 @@ class Plant:
         return all(c == self.cases[0] for c in self.cases)
 
     def to_dict(self) -> dict:
-        """Plain parameters for provenance; a ``compressor`` table only with a rack (so the
-        fixed-capacity plant's provenance is unchanged)."""
-        out = {
+        return {
             "name": self.name,
             "alpha": self.alpha,
             "beta": self.beta,
+            # a compressor table only with a rack: the fixed-capacity provenance is unchanged
+            **({"compressor": self.compressor.to_dict()} if self.compressor is not None else {}),
             "cases": [dataclasses.asdict(c) for c in self.cases],
         }
-        if self.compressor is not None:
-            out["compressor"] = self.compressor.to_dict()
-        return out
 
     def describe(self) -> str:
         c = self.cases[0]

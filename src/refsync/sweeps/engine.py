@@ -155,18 +155,16 @@ def _run_cost_chunk(job: dict, started: float) -> dict:
 def combine_chunks(parts: list[dict], metric: str, ci: str = CI_METHOD) -> dict:
     """A task's results from its chunks (ordered by ``start``): f and the confidence interval
     from all per-trajectory values, the dwell summaries from all dwell-time samples."""
+    from ..analysis.costs import SWEEP_METRICS
+    if metric in SWEEP_METRICS:
+        return _combine_cost_chunks(parts, metric, ci)
     from ..analysis.prevalence import confidence_interval
     from ..analysis.sync import DwellTimes
     parts = sorted(parts, key=lambda p: p["start"])
     values = np.concatenate([np.asarray(p["per_trajectory"]["value"], dtype=float)
                              for p in parts])
-    from ..analysis.costs import SWEEP_METRICS, summarize
-    if metric in SWEEP_METRICS:  # a cost: the same interval as refsync costs gives
-        s = summarize(pd.DataFrame({metric: values}), ci, CONFIDENCE, parts[0]["seed"])
-        f, lo, hi = s[metric], s[f"{metric}_ci_low"], s[f"{metric}_ci_high"]
-    else:
-        upper = None if metric == "overlap" else 1.0
-        f, lo, hi = confidence_interval(values, ci, CONFIDENCE, upper, parts[0]["seed"])
+    upper = None if metric == "overlap" else 1.0
+    f, lo, hi = confidence_interval(values, ci, CONFIDENCE, upper, parts[0]["seed"])
     cat = {k: np.concatenate([np.asarray(p["arrays"][k]) for p in parts]) for k in DWELL_ARRAYS}
     n_sync = sum(int(p["meta"]["n_sync_peaks"]) for p in parts)
     n_desync = sum(int(p["meta"]["n_desync_peaks"]) for p in parts)
@@ -182,6 +180,26 @@ def combine_chunks(parts: list[dict], metric: str, ci: str = CI_METHOD) -> dict:
             "seconds": float(sum(p["meta"].get("seconds", 0.0) for p in parts)),
             "levels": parts[0]["meta"].get("levels"),
             "overlap_reference": parts[0]["meta"].get("overlap_reference")}
+
+
+def _combine_cost_chunks(parts: list[dict], metric: str, ci: str) -> dict:
+    """:func:`combine_chunks` for a cost metric: its mean and the interval ``refsync costs``
+    gives (:func:`refsync.analysis.costs.summarize`); no peaks, empty dwell times."""
+    from ..analysis.costs import summarize
+    from ..analysis.sync import DwellTimes
+    parts = sorted(parts, key=lambda p: p["start"])
+    values = np.concatenate([np.asarray(p["per_trajectory"]["value"], dtype=float)
+                             for p in parts])
+    s = summarize(pd.DataFrame({metric: values}), ci, CONFIDENCE, parts[0]["seed"])
+    none, count = np.zeros(0), np.zeros(0, dtype=np.int64)
+    dwell = DwellTimes(sync_s=none, desync_s=none, sync_peaks=count, desync_peaks=count,
+                       censored_sync_s=none, censored_desync_s=none, n_sync_peaks=0,
+                       n_desync_peaks=0)
+    return {"f": s[metric], "ci_low": s[f"{metric}_ci_low"], "ci_high": s[f"{metric}_ci_high"],
+            "values": values, "n_valid": int(np.isfinite(values).sum()), "n_peaks": 0,
+            "dwell": dwell.summary(), "dwell_times": dwell,
+            "seconds": float(sum(p["meta"].get("seconds", 0.0) for p in parts)),
+            "levels": None, "overlap_reference": None}
 
 
 # -- the result ---------------------------------------------------------------------------------
