@@ -133,3 +133,25 @@ def test_three_implementations_agree_on_other_racks(name):
         for col in ("case", "valve", "stages"):
             np.testing.assert_array_equal(ev[col].to_numpy(), ref[col].to_numpy())
         np.testing.assert_allclose(ev["t"], ref["t"], rtol=0, atol=1e-6)
+
+
+def test_rack_without_a_short_periodic_orbit_fails_cleanly():
+    """min_step_s = 120 s: the timer's phase drifts against the valve period, the section state
+    does not repeat within 8 valve cycles; find_orbit says so instead of returning a guess."""
+    from refsync.analysis.orbit import find_orbit
+    from refsync.errors import SimulationError
+    plant = preset("physical").with_compressor(
+        Compressor.from_stage_flow(4, 0.07, p_on=1.0, p_off=0.6, min_step_s=120.0))
+    with pytest.raises(SimulationError, match="no periodic orbit of the rack"):
+        find_orbit(plant)
+
+
+def test_costs_from_kernel_and_reference_events_agree(plant, reference):
+    import refsync
+    from refsync.analysis.costs import trajectory_costs
+    run = refsync.simulate(plant, 5000.0, [INIT], progress=False)
+    a = trajectory_costs(plant, run.events, INIT, 5000.0, burn_in=500.0)
+    b = trajectory_costs(plant, reference, INIT, 5000.0, burn_in=500.0)
+    assert a.keys() == b.keys()
+    for key in a:
+        assert a[key] == pytest.approx(b[key], rel=1e-8, abs=1e-10), key
