@@ -97,7 +97,8 @@ def validate_init(plant: Plant, init, valves=None, eps=None, source: str = "argu
 def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec | None = None,
              n: int = 1, seed: int = 0, threads: int | None = None, sample_dt: float | None = None,
              t0: float = 0.0, record_events: bool = True, record_states: bool = True,
-             progress: bool | None = None, seed_offset: int = 0) -> SimulationResult:
+             progress: bool | None = None, seed_offset: int = 0,
+             layout: str = "wide") -> SimulationResult:
     """Simulate ``n`` trajectories of the plant on [t0, t_end] seconds.
 
     Parameters
@@ -114,6 +115,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     sample_dt : s, record the state every ``sample_dt`` seconds from t0 as well.
     record_events, record_states : keep the event table (and the state at each event).
     progress : show a progress bar (default: when stderr is a terminal).
+    layout : ``wide`` (``T_1 .. T_N`` at every event), ``narrow`` (the switching case's ``T``
+        and ``P`` only; memory O(events)) or ``auto`` (wide up to 16 cases); see
+        :mod:`refsync.results.events`.
 
     Returns
     -------
@@ -131,6 +135,11 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         if (t_end - t0) / sample_dt > 5e8 / n:
             v.fail("sample_dt", sample_dt, f">= {(t_end - t0) * n / 5e8:g} s for this horizon "
                    "and n (at most 5e8 samples in all)", "too small")
+    from .results import events as EV
+    layout = EV.resolve_layout(layout, plant.n_cases)
+    narrow = record_events and record_states and layout == "narrow"
+    if narrow:  # the kernel records no states; add_switching_state computes T and P after
+        record_states = False
     set_threads(threads)
     x0, d0 = validate_init(plant, init, valves, eps)
     if x0.shape[0] not in (1, n):
@@ -241,6 +250,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     _record_kernel_stats(use_queue, qstats)
 
     events = _events_frame(chunks, N, record_states)
+    if narrow:
+        events = EV.add_switching_state(events, plant, init_x, init_v, t0)
     samples = None
     if sdt > 0:
         samples = _samples_dataset(samples_x, samples_v, t0, sdt, n_samples)
@@ -248,7 +259,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         "package": "refsync", "version": __version__, "preset": plant.name,
         "plant": plant.to_dict(), "n_cases": N, "epsilon": _eps_repr(eps), "clock": noise.clock,
         "method": noise.method, "dt": noise.dt, "seed": seed, "seed_offset": seed_offset,
-        "n": n, "t0": t0, "t_end": t_end, "sample_dt": sample_dt,
+        "n": n, "t0": t0, "t_end": t_end, "sample_dt": sample_dt, "layout": layout,
         "init": x0.tolist() if x0.shape[0] == 1 else "per trajectory",
         "init_valves": d0.tolist() if d0.shape[0] == 1 else "per trajectory",
     }

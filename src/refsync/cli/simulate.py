@@ -22,10 +22,14 @@ from .common import check_noise, echo_json, horizon, noise_options, plant_option
 @click.option("--threads", default=None, metavar="K", help="Kernel threads (default all cores).")
 @click.option("--sample-dt", default=None, metavar="S",
               help="Also record the state every S seconds (written as samples.nc).")
+@click.option("--layout", default="auto", metavar="auto|wide|narrow",
+              help="Event columns: wide = T_1..T_N at every event, narrow = the switching "
+                   "case's T and P only (size O(events)); auto = wide up to 16 cases.")
 @click.option("--out", required=True, metavar="DIR", help="Output folder.")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, out, overwrite, as_json):
+def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, layout, out, overwrite,
+            as_json):
     """Simulate trajectories and write OUT/events.parquet (one row per switching) and, with
     --sample-dt, OUT/samples.nc."""
     noise = check_noise(noise, plant)
@@ -38,6 +42,8 @@ def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, out,
     sample_dt = None if sample_dt is None else v.in_range(sample_dt, "--sample-dt", 0.0, None,
                                                           lo_open=True)
     N = plant.n_cases
+    from ..results.events import resolve_layout
+    layout = resolve_layout(layout, N, "--layout")
     if init is None:
         init = [plant.cases[i].T_l for i in range(N)] + [plant.beta / plant.alpha]
     else:
@@ -52,12 +58,14 @@ def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, out,
     if sample_dt is not None:
         check_overwrite(samples_path, overwrite)
     result = simulate(plant, t_end, [init], valves=valves, noise=noise, n=n, seed=seed,
-                      threads=threads, sample_dt=sample_dt, progress=progress_wanted())
+                      threads=threads, sample_dt=sample_dt, progress=progress_wanted(),
+                      layout=layout)
     result.to_parquet(events_path)
     if sample_dt is not None:
         result.samples_to_netcdf(samples_path)
     if as_json:
         echo_json({"events": result.n_events, "trajectories": result.n_trajectories,
+                   "layout": layout,
                    "kernel_seconds": result.kernel_seconds, "files": [str(events_path)] +
                    ([str(samples_path)] if sample_dt is not None else []),
                    "provenance": result.provenance})

@@ -10,6 +10,8 @@ import pandas as pd
 
 from .io import atomic_path
 
+SUMMARY_MAX_CASES = 8  # the terminal summary lists each case's final temperature up to this N
+
 
 @dataclass
 class SimulationResult:
@@ -19,7 +21,9 @@ class SimulationResult:
     ----------
     events : DataFrame, one row per switching: ``trajectory`` (0-based run index), ``t`` (s),
         ``j`` (jump count after the switching), ``case`` (1-based), ``valve`` (the case's new
-        delta), ``T_1`` ... ``T_N`` (degrees C) and ``P`` (bar) at the switching.
+        delta), ``T_1`` ... ``T_N`` (degrees C) and ``P`` (bar) at the switching; in the
+        ``narrow`` layout ``T`` (the switching case's temperature) replaces ``T_1 .. T_N``
+        (:mod:`refsync.results.events`; :meth:`state_at` recovers every case's state).
     samples : xarray Dataset with ``T`` (trajectory, time, case), ``P`` (trajectory, time) and
         ``valve`` (trajectory, time, case) on the grid t0 + k sample_dt, or None.
     init : initial states, shape (n, N + 1): T_1 ... T_N, P; ``init_valves`` shape (n, N).
@@ -49,6 +53,12 @@ class SimulationResult:
     @property
     def n_events(self) -> int:
         return int(self.n_jumps.sum())
+
+    def state_at(self, trajectory: int, t: float):
+        """Every case's state (T_1 .. T_N degrees C, P bar) and valves at time ``t`` (s) of
+        one trajectory, from the event record (:func:`refsync.results.events.state_at`)."""
+        from .events import state_at
+        return state_at(self, trajectory, t)
 
     def trajectory_events(self, r: int) -> pd.DataFrame:
         return self.events[self.events["trajectory"] == r]
@@ -89,7 +99,11 @@ class SimulationResult:
                          f"P at switchings in [{ev['P'].min():.3f}, {ev['P'].max():.3f}] bar"
                          if "P" in ev else "")
         fin = self.final[0]
-        lines.append("  final state of trajectory 0: " +
-                     ", ".join(f"T_{i + 1}={x:.4f}" for i, x in enumerate(fin[:-1])) +
-                     f", P={fin[-1]:.4f}")
+        if self.n_cases <= SUMMARY_MAX_CASES:
+            temps = ", ".join(f"T_{i + 1}={x:.4f}" for i, x in enumerate(fin[:-1]))
+        else:  # a short line whatever N
+            temps = (f"T in [{fin[:-1].min():.4f}, {fin[:-1].max():.4f}] (mean "
+                     f"{fin[:-1].mean():.4f}) over {self.n_cases} cases, "
+                     f"{int(self.final_valves[0].sum())} valves open")
+        lines.append(f"  final state of trajectory 0: {temps}, P={fin[-1]:.4f}")
         return "\n".join(x for x in lines if x)
