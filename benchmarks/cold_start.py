@@ -1,0 +1,121 @@
+"""Cold and warm start of a refsync command, and where the compilation goes (issue 12, item 3).
+
+Cold: the command runs with ``NUMBA_CACHE_DIR`` pointing at a new empty folder, so numba
+compiles every kernel it uses (and writes the cache there; the project's own
+``__pycache__`` caches are not touched: numba reads and writes only NUMBA_CACHE_DIR when it
+is set). Warm: the same command again with that folder, now filled. Cold and warm runs are
+alternated ``--repeats`` times, each cold run with its own new folder.
+
+    python benchmarks/cold_start.py                  # refsync reproduce --quick, 2 repeats
+    python benchmarks/cold_start.py --full           # refsync reproduce (the Quickstart)
+    python benchmarks/cold_start.py --profile        # compile seconds per function (quick)
+
+``--profile`` runs the command in this process with an empty cache and numba's event API
+(``numba.core.event``: one ``numba:compile`` event per compiled signature, nested for
+functions compiled while compiling a caller), and prints each function's own compile time
+(its event's duration less the nested ones) and the import time of refsync's modules.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def command(full: bool, out: str) -> list[str]:
+    return ["refsync", "reproduce", "--out", out, "--overwrite"] + ([] if full else ["--quick"])
+
+
+def timed_run(cmd, cache_dir: str) -> float:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    started = time.perf_counter()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - started
+
+
+def cold_warm(full: bool, repeats: int, extra_cmd=None) -> dict:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(repeats):
+            cache = Path(tmp) / f"cache{rep}"
+            cache.mkdir()
+            cmd = extra_cmd or command(full, str(Path(tmp) / "out"))
+            cold = timed_run(cmd, str(cache))
+            warm = timed_run(cmd, str(cache))
+            rows.append({"cold_s": cold, "warm_s": warm, "cold_minus_warm_s": cold - warm})
+    return {"command": " ".join(extra_cmd or command(full, "DIR")), "runs": rows}
+
+
+def profile(full: bool) -> dict:
+    """Compile time per function, in this process, with an empty cache."""
+    tmp = tempfile.mkdtemp()
+    os.environ["NUMBA_CACHE_DIR"] = str(Path(tmp) / "cache")
+    t_import = time.perf_counter()
+    from numba.core import event
+    import refsync  # noqa: F401
+    from refsync.cli.main import main
+    import_s = time.perf_counter() - t_import
+
+    spans = []
+
+    class Listener(event.Listener):
+        def __init__(self):
+            self.stack = []
+
+        def on_start(self, ev):
+            self.stack.append([time.perf_counter(), 0.0])
+
+        def on_end(self, ev):
+            start, nested = self.stack.pop()
+            total = time.perf_counter() - start
+            if self.stack:
+                self.stack[-1][1] += total
+            disp = ev.data["dispatcher"]
+            name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}"
+            spans.append((name, total - nested, total))
+
+    listener = Listener()
+    started = time.perf_counter()
+    with event.install_listener("numba:compile", listener):
+        try:
+            main(command(full, str(Path(tmp) / "out"))[1:])
+        except SystemExit as stop:
+            if stop.code not in (0, None):
+                raise
+    wall = time.perf_counter() - started
+    per = {}
+    for name, own, _ in spans:
+        n, s = per.get(name, (0, 0.0))
+        per[name] = (n + 1, s + own)
+    rows = sorted(({"function": k, "signatures": n, "own_compile_s": s}
+                   for k, (n, s) in per.items()), key=lambda r: -r["own_compile_s"])
+    return {"command": " ".join(command(full, "DIR")), "import_refsync_s": import_s,
+            "wall_s": wall, "compile_s": sum(r["own_compile_s"] for r in rows),
+            "functions": rows}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--full", action="store_true", help="refsync reproduce without --quick")
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--cmd", default=None, help="another command line to time cold and warm")
+    args = ap.parse_args()
+    if args.profile:
+        res = profile(args.full)
+        print(f"{res['command']}: wall {res['wall_s']:.1f} s (cold), compile {res['compile_s']:.1f}"
+              f" s, import refsync {res['import_refsync_s']:.1f} s")
+        for r in res["functions"]:
+            print(f"  {r['own_compile_s']:7.2f} s  {r['signatures']} sig  {r['function']}")
+        return
+    res = cold_warm(args.full, args.repeats, args.cmd.split() if args.cmd else None)
+    print(json.dumps(res, indent=1))
+
+
+if __name__ == "__main__":
+    main()
