@@ -16,13 +16,32 @@ except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
 from .errors import RefsyncError, InputError, ZenoError  # noqa: E402
-from .model.parameters import CaseParameters, Plant  # noqa: E402
-from .model.presets import preset, PRESETS  # noqa: E402
-from .model.config import load_config  # noqa: E402
-from .model.physical import PhysicalParameters, derive_coefficients  # noqa: E402
-from .noise.thickening import NoiseSpec, CLOCKS, METHODS  # noqa: E402
-from .simulation import simulate  # noqa: E402
-from .analysis.orbit import find_orbit  # noqa: E402
+
+# The rest of the API is imported on first use (PEP 562), so that ``import refsync`` and every
+# ``refsync`` command (the CLI imports this package) do not pay for numba, pandas and scipy
+# until they need them (docs/performance.md, "Cold start").
+_LAZY = {
+    "CaseParameters": "model.parameters", "Plant": "model.parameters",
+    "preset": "model.presets", "PRESETS": "model.presets", "load_config": "model.config",
+    "PhysicalParameters": "model.physical", "derive_coefficients": "model.physical",
+    "NoiseSpec": "noise.thickening", "CLOCKS": "noise.thickening", "METHODS": "noise.thickening",
+    "simulate": "simulation", "find_orbit": "analysis.orbit",
+}
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'refsync' has no attribute {name!r}")
+    import importlib
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "__version__", "RefsyncError", "InputError", "ZenoError",

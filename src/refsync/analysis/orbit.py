@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..errors import SimulationError
 from ..model.parameters import Plant
@@ -136,6 +135,7 @@ def find_orbit(plant: Plant, offset: float = 1e-4) -> OrbitResult:
     p_min = plant.beta / plant.alpha
     g = lambda p: _cut_out_map(plant, p)[0] - p  # noqa: E731
     lo, hi = max(p_min, 0.0), p_max
+    from scipy.optimize import brentq  # imported here: scipy costs ~1 s to import
     p_star = brentq(g, lo, hi, xtol=1e-14, rtol=1e-15, maxiter=200)
     p_next, period, cut_in, open_dur, ev = _cut_out_map(plant, p_star)
     # Peak pressure: P rises while any valve is open and decays while all are closed, so the
