@@ -113,3 +113,26 @@ def test_cli_layout_and_short_summary(tmp_path, capsys):
     err = capsys.readouterr().err
     assert stop.value.code == 2 and err.startswith("refsync: error: --layout: 'tall'")
     assert len(err.splitlines()) == 1 and not (tmp_path / "c").exists()
+
+
+def test_cases_with_different_open_rates():
+    """Several distinct k = a + c: one convolution accumulator per k (the vector path)."""
+    import dataclasses
+    base = refsync.preset("physical", 6)
+    cases = tuple(dataclasses.replace(c, c=c.c * (1.0 + 0.1 * (i % 3)))
+                  for i, c in enumerate(base.cases))
+    plant = dataclasses.replace(base, cases=cases, name="three k").validated()
+    assert len(set(plant.as_arrays()["k"])) == 3
+    x0, d0 = _init(plant)
+    kw = dict(noise=refsync.NoiseSpec(0.1), n=2, seed=9, valves=d0, threads=1, progress=False)
+    wide = refsync.simulate(plant, 3e3, [x0], layout="wide", sample_dt=41.0, **kw)
+    narrow = refsync.simulate(plant, 3e3, [x0], layout="narrow", **kw)
+    nw = EV.narrow_from_wide(wide.events, plant.n_cases)
+    assert len(nw) > 100
+    assert np.abs(nw["T"] - narrow.events["T"]).max() < TOL
+    assert np.abs(nw["P"] - narrow.events["P"]).max() < TOL
+    S = wide.samples
+    for k in range(0, S.sizes["time"], 5):
+        x, valves = narrow.state_at(1, float(S["time"][k]))
+        assert np.abs(x - np.append(S["T"].values[1, k], S["P"].values[1, k])).max() < TOL
+        assert (valves == S["valve"].values[1, k]).all()

@@ -94,6 +94,16 @@ def _segment(alpha: float, Pinf: float, P0: float, k: np.ndarray, s: float):
     return Pinf + (P0 - Pinf) * ea, ek, w
 
 
+def _segment_scalar(alpha: float, Pinf: float, P0: float, k: float, s: float):
+    """:func:`_segment` for one k, in plain floats (the common case: identical k)."""
+    ek = math.exp(-k * s)
+    ea = math.exp(-alpha * s)
+    dk = k - alpha
+    mixed = (ea - ek) / dk if abs(dk * s) > 1e-8 else s * ek * (1.0 + 0.5 * dk * s)
+    w = Pinf * (-math.expm1(-k * s)) / k + (P0 - Pinf) * mixed
+    return Pinf + (P0 - Pinf) * ea, ek, w
+
+
 class _Replay:
     """The state of one trajectory advanced switching by switching (see the module docstring)."""
 
@@ -105,6 +115,7 @@ class _Replay:
         self.valve = np.asarray(d0, dtype=np.int64).copy()
         self.msum = float(np.dot(coef.m, self.valve))
         self.Z = np.zeros(len(coef.k_values))
+        self.k_single = float(coef.k_values[0]) if len(coef.k_values) == 1 else None
         # Each case: its temperature at its anchor time, and Z of its group there.
         self.T_ref = np.asarray(x0[:N], dtype=float).copy()
         self.t_ref = np.full(N, float(t0))
@@ -116,8 +127,12 @@ class _Replay:
             return
         c = self.c
         Pinf = (c.beta + self.msum) / c.alpha
-        self.P, ek, w = _segment(c.alpha, Pinf, self.P, c.k_values, s)
-        self.Z = ek * self.Z + w
+        if self.k_single is not None:
+            self.P, ek, w = _segment_scalar(c.alpha, Pinf, self.P, self.k_single, s)
+            self.Z[0] = ek * self.Z[0] + w
+        else:
+            self.P, ek, w = _segment(c.alpha, Pinf, self.P, c.k_values, s)
+            self.Z = ek * self.Z + w
         self.t = t
 
     def temperature(self, q: int) -> float:
