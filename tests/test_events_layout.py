@@ -82,6 +82,10 @@ def test_narrow_for_the_paper_pair_and_auto_layout():
     assert EV.resolve_layout("auto", EV.WIDE_MAX_CASES + 1) == "narrow"
     with pytest.raises(InputError, match="argument layout"):
         refsync.simulate(plant, 10.0, [[0.0, 2.5, 0.068]], layout="tall")
+    # A compressor rack (stage changes move P): wide only, until the replay knows the stages.
+    assert EV.resolve_layout("auto", 100, rack=True) == "wide"
+    with pytest.raises(InputError, match="compressor rack"):
+        EV.resolve_layout("narrow", 100, "--layout", rack=True)
 
 
 def test_extra_columns_are_carried_and_stage_rows_have_no_temperature():

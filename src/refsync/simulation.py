@@ -136,7 +136,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
             v.fail("sample_dt", sample_dt, f">= {(t_end - t0) * n / 5e8:g} s for this horizon "
                    "and n (at most 5e8 samples in all)", "too small")
     from .results import events as EV
-    layout = EV.resolve_layout(layout, plant.n_cases)
+    layout = EV.resolve_layout(layout, plant.n_cases,
+                               rack=getattr(plant, "compressor", None) is not None)
     narrow = record_events and record_states and layout == "narrow"
     if narrow:  # the kernel records no states; add_switching_state computes T and P after
         record_states = False

@@ -43,7 +43,8 @@ def command(plant, noise, t_end, init, valves, n, seed, threads, sample_dt, layo
                                                           lo_open=True)
     N = plant.n_cases
     from ..results.events import resolve_layout
-    layout = resolve_layout(layout, N, "--layout")
+    layout = resolve_layout(layout, N, "--layout",
+                            rack=getattr(plant, "compressor", None) is not None)
     if init is None:
         init = [plant.cases[i].T_l for i in range(N)] + [plant.beta / plant.alpha]
     else:

@@ -44,9 +44,17 @@ WIDE_MAX_CASES = 16  # "auto" writes the wide layout up to this many cases
 BASE_COLUMNS = ["trajectory", "t", "j", "case", "valve"]
 
 
-def resolve_layout(layout: str, n_cases: int, source: str = "argument layout") -> str:
-    """``wide`` or ``narrow`` for ``layout`` in :data:`LAYOUTS` and a plant of ``n_cases``."""
+def resolve_layout(layout: str, n_cases: int, source: str = "argument layout",
+                   rack: bool = False) -> str:
+    """``wide`` or ``narrow`` for ``layout`` in :data:`LAYOUTS` and a plant of ``n_cases``.
+    With a compressor rack (``rack``) the narrow columns cannot be computed by the replay yet
+    (P then depends on the running stages), so ``auto`` gives ``wide`` and ``narrow`` fails."""
     layout = v.choice(layout, source, LAYOUTS)
+    if rack:
+        if layout == "narrow":
+            v.fail(source, layout, "wide or auto for a plant with a compressor rack (the narrow "
+                   "layout does not support stage changes yet)", "not supported")
+        return "wide"
     if layout == "auto":
         return "wide" if n_cases <= WIDE_MAX_CASES else "narrow"
     return layout
