@@ -47,7 +47,9 @@ from ..results.io import json_ready
 from .. import validation as v
 from ..model.parameters import Plant
 from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
-from .sync import (METRICS, DwellTimes, dwell_times, orbit_pair_open_share, orbit_start,
+from ..errors import SimulationError
+from .sync import (METRIC_UNITS, METRIC_UPPER, METRICS, ORBIT_FREE_METRICS, ORBIT_METRICS, DwellTimes,
+                   _counted, dwell_times, orbit_pair_open_share, orbit_start, spread_start,
                    sync_measure)
 
 CI_METHODS = ("t", "bca")
@@ -66,12 +68,19 @@ class PrevalenceResult:
     n : trajectories simulated; ``n_valid`` those with a value.
     t_end : s, horizon; ``burn_in`` s, start of the counted window.
     clock : noise clock; ``method`` noise method.
-    metric : ``peak``, ``overlap`` or ``phase``.
+    metric : the measure (:data:`refsync.analysis.sync.METRICS`); ``units`` in ``to_dict``
+        (bar for the ``peak_*`` statistics, else a share or ratio).
     per_trajectory : the per-trajectory values.
     dwell : dwell-time summaries (s) of the peak classification (see
         :meth:`refsync.analysis.sync.DwellTimes.summary`); ``dwell_times`` the distributions.
     levels : the peak levels (bar) used; ``overlap_reference`` the orbit's pair-open share.
     seed, seed_offset : the random streams (trajectory r uses child seed_offset + r of seed).
+    preset : the plant's name; ``base`` the parameter set its missing values came from (a
+        preset name; for a config file its ``preset``, or ``physical`` for a [physical] table).
+    init : the initial state (degrees C, bar); ``init_source`` where it came from:
+        ``orbit`` (the stable synchronized orbit's cut-out), ``spread`` (temperatures spread
+        over the bands: no stable orbit, or heterogeneous cases with an orbit-free metric) or
+        ``given``.
     """
 
     epsilon: float | list
@@ -99,6 +108,9 @@ class PrevalenceResult:
     kernel_seconds: float
     wall_seconds: float
     init: list = field(default_factory=list)
+    init_source: str = "given"
+    base: str = ""
+    n_cases: int = 0
 
     def to_dict(self, per_trajectory: bool = True) -> dict:
         """JSON-ready dict: plain Python numbers, NaN (an undefined value) as None."""
@@ -110,6 +122,8 @@ class PrevalenceResult:
             "seed_offset": self.seed_offset, "preset": self.preset, "n_peaks": self.n_peaks,
             "dwell": dict(self.dwell), "levels": dict(self.levels),
             "overlap_reference": self.overlap_reference, "init": list(self.init),
+            "init_source": self.init_source, "base": self.base, "n_cases": self.n_cases,
+            "units": METRIC_UNITS.get(self.metric, ""),
             "kernel_seconds": self.kernel_seconds, "wall_seconds": self.wall_seconds,
         }
         if per_trajectory:
@@ -160,22 +174,50 @@ def _noise(noise, clock: str | None = None) -> NoiseSpec:
     return NoiseSpec(epsilon=eps, clock=clock or "distance")
 
 
-def _context(plant: Plant, metric: str, orbit=None, levels=None, overlap_reference=None):
-    """The orbit, peak levels and overlap reference a prevalence estimate needs. They depend on
-    the plant only and are cached per plant (a sweep calls :func:`estimate_prevalence` many
-    times with the same plant)."""
+def reference_context(plant: Plant, metric: str, orbit=None, levels=None,
+                      overlap_reference=None, source: str = "argument metric"):
+    """The orbit, peak levels and overlap reference a prevalence estimate needs, each None
+    where the plant has none. They depend on the plant only and are cached per plant (a sweep
+    calls :func:`estimate_prevalence` many times with the same plant).
+
+    The orbit-relative metrics (``peak``, ``overlap``) need the synchronized orbit: without
+    one they raise :class:`InputError` naming ``source`` and the orbit-free metrics. For the
+    orbit-free metrics the orbit is looked for only where it is cheap, on identical cases (the
+    diagonal method); on heterogeneous cases (where the search follows up to 4000 periods) it
+    is not, and the estimate starts from :func:`refsync.analysis.sync.spread_start`.
+    """
     try:
         hash(plant)
         refs, overlap = _references, _overlap_reference
     except TypeError:  # a plant built with unhashable fields: no cache
         refs, overlap = _references.__wrapped__, _overlap_reference.__wrapped__
-    if orbit is None or levels is None:
-        c_orbit, c_levels = refs(plant)
+    needs_orbit = metric in ORBIT_METRICS
+    if (orbit is None or levels is None) and (needs_orbit or plant.identical_cases()):
+        try:
+            c_orbit, c_levels = refs(plant)
+        except SimulationError as exc:
+            if needs_orbit:
+                v.fail(source, metric, "an orbit-free metric: " + ", ".join(ORBIT_FREE_METRICS),
+                       f"relative to the synchronized orbit, which plant {plant.name!r} does "
+                       f"not have ({exc})")
+            c_orbit, c_levels = None, None
         orbit = orbit if orbit is not None else c_orbit
         levels = levels if levels is not None else c_levels
     if metric == "overlap" and overlap_reference is None:
         overlap_reference = overlap(plant)
     return orbit, levels, overlap_reference
+
+
+_context = reference_context  # the former private name
+
+
+def default_start(plant: Plant, orbit) -> tuple[list[float], str]:
+    """The initial state used without ``init``, and where it comes from: the synchronized
+    orbit's cut-out state (``"orbit"``) when the plant has an asymptotically stable one, else
+    temperatures spread over the bands (``"spread"``, :func:`refsync.analysis.sync.spread_start`)."""
+    if orbit is not None and orbit.stable:
+        return orbit_start(plant, orbit), "orbit"
+    return spread_start(plant), "spread"
 
 
 @functools.lru_cache(maxsize=64)
@@ -205,10 +247,14 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
     n : number of trajectories (>= 1).
     t_end : s, horizon [0, t_end] (finite, > 0).
     seed : seed of the random streams; ``seed_offset`` the index of the first trajectory's stream.
-    init : initial state T_1..T_N (degrees C), P (bar); default the synchronized orbit's cut-out
-        state (0, 0, 15.23 for the paper preset), valves closed (``valves`` to change them).
+    init : initial state T_1..T_N (degrees C), P (bar); default (:func:`default_start`) the
+        synchronized orbit's cut-out state (0, 0, 15.23 for the paper preset) where the plant
+        has a stable one, else temperatures spread evenly over each case's band; valves closed
+        (``valves`` to change them). The result's ``init_source`` says which.
     burn_in : s, count only episodes peaking (and time) in [burn_in, t_end]; 0 <= burn_in < t_end.
-    metric : ``peak``, ``overlap`` or ``phase`` (see :mod:`refsync.analysis.sync`).
+    metric : one of :data:`refsync.analysis.sync.METRICS`: relative to the synchronized orbit
+        ``peak`` (default), ``overlap``; orbit-free ``chi``, ``coincidence``, ``phase``,
+        ``peak_mean``, ``peak_p99``, ``peak_max`` (see :mod:`refsync.analysis.sync`).
     threads : kernel threads (default all cores).
     ci_method : ``t`` (Student-t, default) or ``bca`` (bootstrap); ``confidence`` its level.
     orbit, levels, overlap_reference : precomputed reference quantities (optional).
@@ -232,9 +278,12 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
     if plant.n_cases < 2:
         v.fail("plant", plant.n_cases, "at least 2 display cases (a synchronization measure)",
                "too few cases")
-    orbit, levels, overlap_reference = _context(plant, metric, orbit, levels, overlap_reference)
+    orbit, levels, overlap_reference = reference_context(plant, metric, orbit, levels,
+                                                         overlap_reference)
     if init is None:
-        init = orbit_start(plant, orbit)
+        init, init_source = default_start(plant, orbit)
+    else:
+        init_source = "given"
     values, dwell_parts, kernel, n_peaks = [], [], 0.0, 0
     for lo in range(0, n, BATCH):
         m = min(BATCH, n - lo)
@@ -245,22 +294,32 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
         vals, episodes = sync_measure(run, metric, t_end, levels=levels,
                                       overlap_reference=overlap_reference, burn_in=burn_in)
         values.append(vals)
-        dwell_parts.append(dwell_times(episodes, levels, t_end, burn_in))
+        n_peaks += len(_counted(episodes, burn_in, t_end))
+        dwell_parts.append(dwell_times(episodes, levels, t_end, burn_in) if levels is not None
+                           else _no_dwell(t_end, burn_in))
     per = np.concatenate(values)
     dwell = _merge_dwell(dwell_parts)
-    n_peaks = dwell.n_sync_peaks + dwell.n_desync_peaks
-    upper = None if metric == "overlap" else 1.0
-    f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, upper, seed)
+    f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, METRIC_UPPER[metric], seed)
     eps = noise.eps_array(plant)
     return PrevalenceResult(
         epsilon=float(eps[0]) if np.all(eps == eps[0]) else eps.tolist(), f=f, ci_low=ci_lo,
         ci_high=ci_hi, n=n, n_valid=int(np.isfinite(per).sum()), t_end=t_end, burn_in=burn_in,
         clock=noise.clock, method=noise.method, metric=metric, ci_method=ci_method,
         confidence=confidence, per_trajectory=per, dwell=dwell.summary(), dwell_times=dwell,
-        levels=levels.to_dict(), overlap_reference=overlap_reference, seed=seed,
+        levels=levels.to_dict() if levels is not None else {},
+        overlap_reference=overlap_reference, seed=seed,
         seed_offset=seed_offset, preset=plant.name, n_peaks=int(n_peaks), kernel_seconds=kernel,
         wall_seconds=time.perf_counter() - started,
-        init=np.asarray(init, dtype=float).tolist())
+        init=np.asarray(init, dtype=float).tolist(), init_source=init_source,
+        base=getattr(plant, "base", "") or plant.name, n_cases=plant.n_cases)
+
+
+def _no_dwell(t_end: float, burn_in: float) -> DwellTimes:
+    """Empty dwell times: without the orbit's peak levels there is no classification."""
+    f, i = np.zeros(0), np.zeros(0, dtype=np.int64)
+    return DwellTimes(sync_s=f, desync_s=f, sync_peaks=i, desync_peaks=i, censored_sync_s=f,
+                      censored_desync_s=f, n_sync_peaks=0, n_desync_peaks=0,
+                      meta={"burn_in": burn_in, "t_end": t_end})
 
 
 def _merge_dwell(parts: list[DwellTimes]) -> DwellTimes:
@@ -293,12 +352,14 @@ def prevalence_curve(plant: Plant, epsilons, clock: str = "distance", n: int = 2
                      metric: str = "peak", threads: int | None = None, seed_offset: int = 0, *,
                      method: str = "exact", dt: float | None = None, ci_method: str = "t",
                      confidence: float = 0.95, source: str = "argument epsilons",
-                     progress=None) -> list[PrevalenceResult]:
+                     progress=None, metric_source: str = "argument metric"
+                     ) -> list[PrevalenceResult]:
     """f(eps) on a grid of eps (degrees C, strictly increasing), one
     :class:`PrevalenceResult` each, with common random numbers (the same ``seed`` and
     ``seed_offset`` at every eps; see the module docstring). ``clock``, ``method`` and ``dt``
     define the noise; the other arguments are those of :func:`estimate_prevalence`.
-    ``progress`` is called with each result as it is done."""
+    ``progress`` is called with each result as it is done; ``source`` and ``metric_source``
+    name the eps grid and the metric in error messages."""
     plant = plant.validated()
     eps = validate_epsilons(epsilons, plant, source)
     v.choice(clock, "argument clock", CLOCKS)
@@ -307,7 +368,7 @@ def prevalence_curve(plant: Plant, epsilons, clock: str = "distance", n: int = 2
     if plant.n_cases < 2:
         v.fail("plant", plant.n_cases, "at least 2 display cases (a synchronization measure)",
                "too few cases")
-    orbit, levels, ref = _context(plant, metric)
+    orbit, levels, ref = reference_context(plant, metric, source=metric_source)
     out = []
     for e in eps:
         res = estimate_prevalence(plant, NoiseSpec(epsilon=e, clock=clock, method=method, dt=dt),

@@ -61,6 +61,14 @@ EPISODE_COLUMNS = ["trajectory", "start_s", "end_s", "peak_P", "peak_t", "P_star
                    "n_opened", "n_open_max", "complete", "initial"]
 
 
+def valve_rows(events: pd.DataFrame) -> pd.DataFrame:
+    """The rows of valve switchings: rows with ``case == 0`` (compressor stage changes of a
+    plant with a rack) are not valve events and are left out of every valve measure."""
+    if len(events) and "case" in events.columns and (events["case"].to_numpy() == 0).any():
+        return events[events["case"].to_numpy() != 0]
+    return events
+
+
 def _n_cases(events: pd.DataFrame, n_cases) -> int:
     if n_cases is not None:
         return int(n_cases)
@@ -78,7 +86,7 @@ def _initial_valves(events: pd.DataFrame, n_traj: int, N: int, init_valves) -> n
         return np.broadcast_to(d, (n_traj, N)).copy()
     d = np.zeros((n_traj, N), dtype=np.int64)
     if len(events):
-        first = events.drop_duplicates(["trajectory", "case"], keep="first")
+        first = valve_rows(events).drop_duplicates(["trajectory", "case"], keep="first")
         tr = first["trajectory"].to_numpy()
         ok = tr < n_traj
         d[tr[ok], first["case"].to_numpy()[ok] - 1] = 1 - first["valve"].to_numpy()[ok]
@@ -95,7 +103,9 @@ def _open_counts(events: pd.DataFrame, n_traj: int, N: int, init_valves):
     """Arrays of the sorted events and the number of open valves after each event."""
     ev = events.sort_values(["trajectory", "j"], kind="stable") if len(events) else events
     tr = ev["trajectory"].to_numpy(np.int64)
-    step = np.where(ev["valve"].to_numpy() == 1, 1, -1).astype(np.int64)
+    # Rows with case 0 (stage changes of a compressor rack) change no valve: step 0.
+    step = np.where(ev["case"].to_numpy() == 0, 0,
+                    np.where(ev["valve"].to_numpy() == 1, 1, -1)).astype(np.int64)
     d0 = _initial_valves(ev, n_traj, N, init_valves)
     n0 = d0.sum(axis=1)
     csum = np.cumsum(step)
@@ -144,8 +154,9 @@ def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
     ev, tr, n_open, n0, first = _open_counts(events, n_traj, N, init_valves)
     t = ev["t"].to_numpy(float)
     P = ev["P"].to_numpy(float)
-    opening = ev["valve"].to_numpy() == 1
-    n_before = n_open - np.where(opening, 1, -1)
+    valve_row = ev["case"].to_numpy() != 0
+    opening = (ev["valve"].to_numpy() == 1) & valve_row
+    n_before = n_open - np.where(opening, 1, np.where(valve_row, -1, 0))
     # An episode starts at an opening made while all valves were closed, or at a trajectory's
     # first event when valves were already open at t0.
     start = (opening & (n_before == 0)) | (first & (n0[tr] > 0))
@@ -242,6 +253,16 @@ def orbit_start(plant, orbit) -> list[float]:
     return x
 
 
+def spread_start(plant) -> list[float]:
+    """The start of a plant without a synchronized orbit: temperatures spread evenly over each
+    case's band (case i of N at T_l + (i - 1/2) / N (T_u - T_l), degrees C), valves closed, P
+    at the all-closed equilibrium beta / alpha (bar)."""
+    N = plant.n_cases
+    frac = (np.arange(N) + 0.5) / N
+    T = [c.T_l + f * (c.T_u - c.T_l) for c, f in zip(plant.cases, frac)]
+    return [float(x) for x in T] + [float(plant.beta / plant.alpha)]
+
+
 def orbit_pair_open_share(plant, orbit=None, periods: int = 20) -> float:
     """Measure (b)'s reference: the share of pairs open together, averaged over ``periods``
     whole periods of the synchronized orbit from its cut-out state (deterministic run)."""
@@ -266,6 +287,7 @@ def phase_order(events: pd.DataFrame, n_cases: int, t_end: float, *, burn_in: fl
     series = [(np.zeros(0), np.zeros(0)) for _ in range(n_traj)]
     if len(events) == 0:
         return (out, series) if return_series else out
+    events = valve_rows(events)
     opens = events[events["valve"].to_numpy() == 1]
     by_traj = {r: g for r, g in opens.groupby("trajectory", sort=True)}
     for r in range(n_traj):
@@ -369,7 +391,198 @@ def dwell_times(episodes: pd.DataFrame, levels, t_end: float, burn_in: float = 0
                       meta={"burn_in": burn_in, "t_end": t_end})
 
 
-METRICS = ("peak", "overlap", "phase")
+# -- orbit-free measures: exact time shares of the valve states ---------------------------------
+
+@dataclass
+class ValveOccupancy:
+    """Exact time shares of the valve states of each trajectory over one window.
+
+    Attributes
+    ----------
+    duty : (n, N), share of the window each valve is open (p_i, its duty cycle).
+    open_share : (n, N + 1), share of the window with exactly k valves open, k = 0..N.
+    window : (lo, hi) s, the counted interval.
+    """
+
+    duty: np.ndarray
+    open_share: np.ndarray
+    window: tuple
+
+    @property
+    def n_cases(self) -> int:
+        return self.duty.shape[1]
+
+    def _moments(self):
+        k = np.arange(self.n_cases + 1, dtype=float)
+        return self.open_share @ k, self.open_share @ (k * k)
+
+    def chi(self) -> np.ndarray:
+        """Per trajectory, the Golomb-Rinzel synchrony index in [0, 1] (NaN when no valve
+        switches in the window): chi^2 = Var_t[n] / (N sum_i p_i (1 - p_i)), which is
+        Var_t[s] / ((1/N) sum_i Var_t[delta_i]) with s = n / N."""
+        mean, second = self._moments()
+        var_n = np.maximum(second - mean * mean, 0.0)
+        p = self.duty
+        den = self.n_cases * np.sum(p * (1.0 - p), axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            chi2 = np.where(den > _VAR_FLOOR, var_n / np.where(den > 0, den, 1.0), np.nan)
+        # Var[n] <= N sum_i Var[delta_i] (Cauchy-Schwarz); clip the rounding above 1.
+        return np.sqrt(np.minimum(chi2, 1.0))
+
+    def baseline(self) -> np.ndarray:
+        """(n, N + 1): the independent-phase law of the number of open valves, each valve open
+        independently with its measured duty cycle (a Poisson-binomial law)."""
+        return poisson_binomial(self.duty)
+
+    def coincidence(self) -> np.ndarray:
+        """Per trajectory, how many times more often than chance two valves are open together:
+        E_t[n (n - 1)] / E_PB[n (n - 1)], the measured pair co-opening time over the
+        Poisson-binomial baseline's (E_PB[n (n - 1)] = (sum p_i)^2 - sum p_i^2). 1 for
+        independent cases, 1 / p for N identical cases open together with duty cycle p, 0 when
+        no two valves are ever open at once. NaN when chance gives no pairs."""
+        mean, second = self._moments()
+        p = self.duty
+        chance = np.sum(p, axis=1) ** 2 - np.sum(p * p, axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(chance > _VAR_FLOOR, (second - mean) / np.where(chance > 0, chance, 1.0),
+                            np.nan)
+
+    def total_variation(self) -> np.ndarray:
+        """Per trajectory, the total-variation distance (0..1) between the measured law of the
+        number of open valves and the baseline."""
+        return 0.5 * np.abs(self.open_share - self.baseline()).sum(axis=1)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """Long table: ``trajectory``, ``k`` open valves, ``share`` measured, ``baseline``."""
+        n, K = self.open_share.shape
+        return pd.DataFrame({"trajectory": np.repeat(np.arange(n), K),
+                             "k": np.tile(np.arange(K), n),
+                             "share": self.open_share.ravel(),
+                             "baseline": self.baseline().ravel()})
+
+
+_VAR_FLOOR = 1e-14  # below this the valves did not switch in the window: the ratio is undefined
+
+
+def poisson_binomial(p) -> np.ndarray:
+    """The law of the number of successes of independent Bernoulli(p_i) trials, row by row:
+    ``p`` (n, N) or (N,) -> (n, N + 1) or (N + 1,) (exact recursion, O(N^2))."""
+    p = np.asarray(p, dtype=float)
+    flat = p.ndim == 1
+    p = np.atleast_2d(p)
+    n, N = p.shape
+    pmf = np.zeros((n, N + 1))
+    pmf[:, 0] = 1.0
+    for i in range(N):
+        q = p[:, i:i + 1]
+        pmf[:, 1:i + 2] = pmf[:, 1:i + 2] * (1.0 - q) + pmf[:, 0:i + 1] * q
+        pmf[:, 0] *= 1.0 - q[:, 0]
+    return pmf[0] if flat else pmf
+
+
+def valve_occupancy(events: pd.DataFrame, n_cases: int, t_end: float, *, burn_in: float = 0.0,
+                    t0: float = 0.0, n_trajectories: int | None = None,
+                    init_valves=None) -> ValveOccupancy:
+    """The exact time shares of the valve states on [max(t0, burn_in), t_end] s.
+
+    The valves are piecewise constant between switchings, so each share is a sum of interval
+    lengths (no sampling). Rows with ``case == 0`` (compressor stage changes) are ignored.
+
+    Parameters
+    ----------
+    events : the event table (``trajectory``, ``t``, ``j``, ``case``, ``valve``).
+    n_cases : number of cases N.
+    t_end : s, end of the window; ``burn_in`` s its start (with ``t0`` s, the horizon's start).
+    n_trajectories : number of trajectories (default: from the table).
+    init_valves : valves at t0, shape (N,) or (n, N); default inferred from the events.
+    """
+    N = int(n_cases)
+    n_traj = _trajectory_count(events, n_trajectories)
+    lo = max(t0, burn_in)
+    if not t_end > lo:
+        raise InputError(f"argument burn_in: {burn_in!r} is not below t_end; allowed: "
+                         f"burn_in < t_end = {t_end:g} s")
+    ev = valve_rows(events)
+    d0 = _initial_valves(ev, n_traj, N, init_valves)
+    clip = lambda x: np.clip(x, lo, t_end)  # noqa: E731
+    open_time = np.zeros(n_traj * N)
+    first_t = np.full(n_traj * N, float(t_end))
+    hist = np.zeros(n_traj * (N + 1))
+    n_first = np.full(n_traj, float(t_end))
+    if len(ev):
+        # Per valve: each switching sets the valve until the same valve's next switching.
+        by_case = ev.sort_values(["trajectory", "case", "j"], kind="stable")
+        key = by_case["trajectory"].to_numpy(np.int64) * N + by_case["case"].to_numpy(np.int64) - 1
+        t = by_case["t"].to_numpy(float)
+        nxt = np.append(t[1:], t_end)
+        last = np.ones(len(t), dtype=bool)
+        last[:-1] = key[1:] != key[:-1]
+        nxt[last] = t_end
+        open_time += np.bincount(key, weights=(by_case["valve"].to_numpy() == 1) *
+                                 (clip(nxt) - clip(t)), minlength=n_traj * N)
+        head = np.ones(len(t), dtype=bool)
+        head[1:] = last[:-1]
+        first_t[key[head]] = t[head]
+        # The number of open valves: each switching sets it until the trajectory's next one.
+        srt, tr, n_open, _, first = _open_counts(ev, n_traj, N, init_valves)
+        t = srt["t"].to_numpy(float)
+        nxt = np.append(t[1:], t_end)
+        end_of_traj = np.append(tr[1:] != tr[:-1], True)
+        nxt[end_of_traj] = t_end
+        hist += np.bincount(tr * (N + 1) + n_open, weights=clip(nxt) - clip(t),
+                            minlength=n_traj * (N + 1))
+        n_first[tr[first]] = t[first]
+    # Before the first switching: the initial valves.
+    open_time += d0.ravel() * (clip(first_t) - clip(t0))
+    n0 = d0.sum(axis=1)
+    hist[np.arange(n_traj) * (N + 1) + n0] += clip(n_first) - clip(t0)
+    width = t_end - lo
+    return ValveOccupancy(duty=open_time.reshape(n_traj, N) / width,
+                          open_share=hist.reshape(n_traj, N + 1) / width, window=(lo, t_end))
+
+
+def synchrony_index(events: pd.DataFrame, n_cases: int, t_end: float, **kwargs) -> np.ndarray:
+    """Per trajectory, the Golomb-Rinzel synchrony index chi (see :class:`ValveOccupancy`);
+    keyword arguments as :func:`valve_occupancy`."""
+    return valve_occupancy(events, n_cases, t_end, **kwargs).chi()
+
+
+def open_valve_distribution(events: pd.DataFrame, n_cases: int, t_end: float,
+                            **kwargs) -> pd.DataFrame:
+    """The time share with k = 0..N valves open beside the independent-phase baseline, one
+    row per trajectory and k (see :meth:`ValveOccupancy.to_pandas`)."""
+    return valve_occupancy(events, n_cases, t_end, **kwargs).to_pandas()
+
+
+PEAK_STATISTICS = {"peak_mean": "mean", "peak_p99": "p99", "peak_max": "max"}
+
+
+def episode_peak_stats(episodes: pd.DataFrame, n_trajectories: int, burn_in: float = 0.0,
+                       t_end: float | None = None) -> dict:
+    """Per trajectory, the mean, 99th percentile and maximum (bar) of the episode peaks (the
+    maximum of P over each complete cooling episode peaking in [burn_in, t_end] s); NaN for a
+    trajectory with none. Returns ``{"mean": ..., "p99": ..., "max": ..., "count": ...}``."""
+    ep = _counted(episodes, burn_in, t_end)
+    out = {k: np.full(n_trajectories, np.nan) for k in ("mean", "p99", "max")}
+    out["count"] = np.zeros(n_trajectories, dtype=np.int64)
+    for r, g in ep.groupby("trajectory", sort=True):
+        if r >= n_trajectories:
+            continue
+        x = g["peak_P"].to_numpy(float)
+        out["mean"][r], out["p99"][r], out["max"][r] = x.mean(), np.percentile(x, 99), x.max()
+        out["count"][r] = len(x)
+    return out
+
+
+METRICS = ("peak", "overlap", "phase", "chi", "coincidence", "peak_mean", "peak_p99",
+           "peak_max")
+# The measures relative to the synchronized orbit (they need one), and those that need none.
+ORBIT_METRICS = ("peak", "overlap")
+ORBIT_FREE_METRICS = ("chi", "coincidence", "phase", "peak_mean", "peak_p99", "peak_max")
+# Upper bound of each measure's values (None: unbounded above); all are >= 0.
+METRIC_UPPER = {"peak": 1.0, "overlap": None, "phase": 1.0, "chi": 1.0, "coincidence": None,
+                "peak_mean": None, "peak_p99": None, "peak_max": None}
+METRIC_UNITS = {"peak_mean": "bar", "peak_p99": "bar", "peak_max": "bar"}
 
 
 def sync_measure(result, metric: str, t_end: float, *, levels=None, overlap_reference=None,
@@ -388,6 +601,12 @@ def sync_measure(result, metric: str, t_end: float, *, levels=None, overlap_refe
         values = values / overlap_reference
     elif metric == "phase":
         values = phase_order(result.events, N, t_end, burn_in=burn_in, n_trajectories=n)
+    elif metric in ("chi", "coincidence"):
+        occ = valve_occupancy(result.events, N, t_end, burn_in=burn_in, t0=t0,
+                              n_trajectories=n, init_valves=result.init_valves)
+        values = occ.chi() if metric == "chi" else occ.coincidence()
+    elif metric in PEAK_STATISTICS:
+        values = episode_peak_stats(episodes, n, burn_in, t_end)[PEAK_STATISTICS[metric]]
     else:
         raise InputError(f"metric: {metric!r} is unknown; allowed: one of {', '.join(METRICS)}")
     return values, episodes
