@@ -34,7 +34,7 @@ def make_plant(preset_name, config_path, n_cases):
     if preset_name is not None and config_path is not None:
         v.fail("--config", config_path, "either --preset or --config, not both", "given with --preset")
     if config_path is not None:
-        plant = load_config(config_path, source=f"--config {config_path}")
+        plant = load_plant_file(config_path, f"--config {config_path}")
         if n_cases is not None:
             n = v.as_int(n_cases, "--cases", 1, 100_000)
             if n != plant.n_cases:
@@ -44,6 +44,22 @@ def make_plant(preset_name, config_path, n_cases):
     v.choice(name, "--preset", sorted(PRESETS))
     n = None if n_cases is None else v.as_int(n_cases, "--cases", 1, 100_000)
     return get_preset(name, n)
+
+
+def load_plant_file(path, source: str):
+    """:func:`load_config`, its warnings (:class:`ConfigWarning`) printed as one line each,
+    ``refsync: warning: ...``, on stderr."""
+    import warnings
+    from ..model.config import ConfigWarning
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ConfigWarning)
+        plant = load_config(path, source=source)
+    for w in caught:
+        if issubclass(w.category, ConfigWarning):
+            click.echo(f"refsync: warning: {w.message}", err=True)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return plant
 
 
 def noise_options(f):

@@ -1,11 +1,12 @@
-"""refsync prevalence: the share of synchronized pressure peaks f(eps) with its 95 % interval."""
+"""refsync prevalence: a synchronization measure f(eps) (default the share of synchronized
+pressure peaks) with its 95 % interval."""
 from pathlib import Path
 
 import click
 
 from .. import validation as v
 from ..analysis.prevalence import CI_METHODS, prevalence_curve, validate_epsilons
-from ..analysis.sync import METRICS
+from ..analysis.sync import METRIC_UNITS, METRICS
 from ..noise.thickening import CLOCKS, METHODS
 from ..results.io import check_overwrite
 from .common import echo_json, horizon, make_noise, plant_options
@@ -30,11 +31,15 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 @click.option("--seed", default="1", show_default=True, metavar="INT",
               help="Seed; the same streams at every eps (common random numbers).")
 @click.option("--init", default=None, metavar="T1,..,TN,P",
-              help="Initial state (degrees C, bar); default the synchronized orbit's cut-out "
-                   "state, (0, 0, 15.23) for the paper preset.")
+              help="Initial state (degrees C, bar); default the stable synchronized orbit's "
+                   "cut-out state ((0, 0, 15.23) for the paper preset), else temperatures "
+                   "spread evenly over each case's band (the JSON's init_source says which).")
 @click.option("--metric", default="peak", show_default=True, metavar="NAME",
-              help="peak: share of synchronized pressure peaks; overlap: time open together "
-                   "relative to the synchronized orbit; phase: Kuramoto order parameter.")
+              help="Relative to the synchronized orbit: peak (share of synchronized pressure "
+                   "peaks), overlap (time open together). Orbit-free, for any plant: chi "
+                   "(synchrony index), coincidence (pairs open together / chance), phase "
+                   "(Kuramoto order parameter), peak_mean, peak_p99, peak_max (episode "
+                   "pressure peaks, bar). See docs/synchronization.md.")
 @click.option("--ci", "ci_method", default="t", show_default=True, metavar="NAME",
               help="Confidence interval across trajectories: t (Student-t) or bca (bootstrap).")
 @click.option("--threads", default=None, metavar="K", help="Kernel threads (default all cores).")
@@ -44,9 +49,10 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list, one object per eps.")
 def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, metric, ci_method,
             threads, plot_path, overwrite, as_json):
-    """Estimate the prevalence of synchronization f(eps): the share of cooling episodes whose
-    pressure peak is closer to the synchronized orbit's peak than to one case's, with a 95 %
-    confidence interval across trajectories."""
+    """Estimate the prevalence of synchronization f(eps): by default the share of cooling
+    episodes whose pressure peak is closer to the synchronized orbit's peak than to one case's;
+    with --metric, another measure (docs/synchronization.md). With a 95 % confidence interval
+    across trajectories."""
     # The clock, method and dt checks of every noisy command; eps is a grid here (below).
     dt = make_noise("0", clock, method, dt).dt
     v.choice(metric, "--metric", METRICS)
@@ -67,7 +73,8 @@ def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, me
         plot_path = _check_plot_path(plot_path, overwrite)
     results = prevalence_curve(plant, eps, clock=clock, n=n, t_end=t_end, seed=seed, init=init,
                                burn_in=burn_in, metric=metric, threads=threads, method=method,
-                               dt=dt, ci_method=ci_method, source="--epsilon")
+                               dt=dt, ci_method=ci_method, source="--epsilon",
+                               metric_source="--metric")
     if plot_path is not None:
         from ..plots.io import save_figure
         from ..plots.prevalence import plot_prevalence
@@ -91,21 +98,36 @@ def _check_plot_path(path, overwrite):
 def _table(results, plot_path):
     r0 = results[0]
     lv = r0.levels
-    click.echo(f"refsync prevalence: {r0.preset}, clock {r0.clock}, metric {r0.metric}, "
-               f"n = {r0.n}, window [{r0.burn_in:g}, {r0.t_end:g}] s, seed {r0.seed}")
-    click.echo(f"  peak levels: sync {lv['sync']:.4f} bar, single {lv['single']:.4f} bar "
-               f"(threshold {lv['threshold']:.4f} bar)")
-    click.echo(f"  {'eps':>8} {'f':>7} {'95% CI':>17} {'peaks':>7} {'sync dwell':>11} "
+    base = "" if r0.base == r0.preset else f" (base {r0.base})"
+    click.echo(f"refsync prevalence: {r0.preset}{base}, N = {r0.n_cases}, clock {r0.clock}, "
+               f"metric {r0.metric}, n = {r0.n}, window [{r0.burn_in:g}, {r0.t_end:g}] s, "
+               f"seed {r0.seed}")
+    start = {"orbit": "the synchronized orbit's cut-out state",
+             "spread": "temperatures spread over the bands (no stable synchronized orbit used)",
+             "given": "--init"}[r0.init_source]
+    click.echo(f"  start: {start}")
+    if lv:
+        click.echo(f"  peak levels: sync {lv['sync']:.4f} bar, single {lv['single']:.4f} bar "
+                   f"(threshold {lv['threshold']:.4f} bar)")
+    units = METRIC_UNITS.get(r0.metric, "")
+    name = "f" if not units else f"f ({units})"
+    click.echo(f"  {'eps':>8} {name:>9} {'95% CI':>19} {'peaks':>7} {'sync dwell':>11} "
                f"{'desync dwell':>13}")
     for r in results:
         eps = r.epsilon if isinstance(r.epsilon, float) else max(r.epsilon)
-        ci = f"[{r.ci_low:.3f}, {r.ci_high:.3f}]"
-        click.echo(f"  {eps:>8.4g} {r.f:>7.3f} {ci:>17} {r.n_peaks:>7d} "
+        ci = f"[{_v(r.ci_low)}, {_v(r.ci_high)}]"
+        click.echo(f"  {eps:>8.4g} {_v(r.f):>9} {ci:>19} {r.n_peaks:>7d} "
                    f"{_s(r.dwell['sync_mean_s']):>11} {_s(r.dwell['desync_mean_s']):>13}")
-    click.echo("  (dwell: mean length of complete runs of synchronized / desynchronized peaks)")
+    if lv:
+        click.echo("  (dwell: mean length of complete runs of synchronized / desynchronized "
+                   "peaks)")
     if plot_path is not None:
         click.echo(f"  wrote {plot_path}")
 
 
 def _s(x):
     return "-" if x != x else f"{x:.0f} s"
+
+
+def _v(x):
+    return "nan" if x != x else f"{x:.3f}"

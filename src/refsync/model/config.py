@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,14 @@ CASE_KEYS = tuple(f.name for f in dataclasses.fields(CaseParameters))
 PHYSICAL_KEYS = tuple(f.name for f in dataclasses.fields(PhysicalParameters))
 TOP_KEYS = ("preset", "name", "n_cases", "sizing", "physical", "manifold", "case", "cases",
             "distribution")
+
+
+class ConfigWarning(UserWarning):
+    """A plant file that is valid but probably not what its author meant (docs/config.md)."""
+
+
+def _warn(message: str) -> None:
+    warnings.warn(message, ConfigWarning, stacklevel=4)
 
 
 def _check_keys(table: dict, allowed, where: str) -> None:
@@ -71,7 +80,9 @@ def plant_from_dict(data: dict, where: str = "config", default_name: str = "conf
     """Build and validate a plant from a parsed config (the TOML layout above)."""
     _check_keys(data, TOP_KEYS, where)
     base_name = v.choice(data.get("preset", "paper"), f"{where} key preset", ("paper", "physical"))
+    _check_intent(data, where)
     if "physical" in data:
+        base_name = "physical"  # the [physical] table overrides Table 1, the physical preset's
         _check_keys(data["physical"], PHYSICAL_KEYS, f"{where} [physical]")
         phys = {k: v.as_float(x, f"{where} key physical.{k}") for k, x in data["physical"].items()}
         plant = plant_from_physical(PhysicalParameters(**phys))
@@ -111,8 +122,39 @@ def plant_from_dict(data: dict, where: str = "config", default_name: str = "conf
     if dist is not None:
         cases = _draw_cases(cases, dist, f"{where} [distribution]")
 
-    plant = dataclasses.replace(plant, cases=tuple(cases), name=name, **changes)
+    plant = dataclasses.replace(plant, cases=tuple(cases), name=name, base=base_name, **changes)
     return plant.validated(where)
+
+
+def _check_intent(data: dict, where: str) -> None:
+    """Reject what a plant file cannot have meant, and warn about what it may not have meant
+    (the rules are listed in docs/config.md)."""
+    per_case = data.get("cases")
+    dist = data.get("distribution")
+    if "physical" in data and data.get("preset", "physical") != "physical":
+        v.fail(f"{where} key preset", data["preset"], "preset = \"physical\" or no preset key "
+               "with a [physical] table (it derives every coefficient from Table 1)",
+               "contradicted by the [physical] table")
+    if isinstance(per_case, list) and len(per_case) == 1 and "n_cases" not in data:
+        v.fail(f"{where} [[cases]]", 1, "n_cases = 1 to mean a one-case plant, or [case] for "
+               "values every case shares", "one table without n_cases")
+    if isinstance(dist, dict):
+        drawn = [k for k in dist if k != "seed"]
+        for k in drawn:
+            if isinstance(data.get("case"), dict) and k in data["case"]:
+                v.fail(f"{where} key case.{k}", data["case"][k], f"{k} in [case] or in "
+                       "[distribution], not both (the draw replaces it)", "also drawn")
+            if isinstance(per_case, list):
+                for i, t in enumerate(per_case):
+                    if isinstance(t, dict) and k in t:
+                        v.fail(f"{where} key cases[{i + 1}].{k}", t[k], f"{k} in [[cases]] or "
+                               "in [distribution], not both (the draw replaces it)", "also drawn")
+        if "n_cases" not in data and not per_case:
+            _warn(f"{where}: [distribution] without n_cases draws the base preset's 2 cases; "
+                  "write n_cases = N for a store of N cases")
+    if "preset" not in data and "physical" not in data:
+        _warn(f"{where}: no key preset: every value the file does not set comes from the "
+              "'paper' preset; write preset = \"paper\" (or \"physical\") to say so")
 
 
 def _draw_cases(cases, dist: dict, where: str):

@@ -84,6 +84,8 @@ class Plant:
         for the paper's fixed-capacity manifold (alpha, beta constant). With a rack, alpha and
         beta depend on the running stages and ``alpha``/``beta`` here are the values with every
         stage running (for descriptions only).
+    base : for a plant read from a file, the preset its unset values came from (``paper`` or
+        ``physical``; recorded in :meth:`to_dict`); empty for a preset itself.
     """
 
     cases: tuple[CaseParameters, ...]
@@ -92,6 +94,7 @@ class Plant:
     name: str = "custom"
     sizing: dict = field(default_factory=dict, compare=False)
     compressor: "Compressor | None" = None
+    base: str = field(default="", compare=False)  # preset a config file's missing values came from
 
     def __post_init__(self):
         object.__setattr__(self, "cases", tuple(self.cases))
@@ -140,11 +143,12 @@ class Plant:
             "alpha": self.alpha,
             "beta": self.beta,
             "cases": [dataclasses.asdict(c) for c in self.cases],
-        }
+        } | ({"base": self.base} if self.base else {})
 
     def describe(self) -> str:
         c = self.cases[0]
         het = "" if self.identical_cases() else " (heterogeneous)"
-        return (f"{self.name}: N={self.n_cases}{het}, a={c.a:g}, b={c.b:g}, c={c.c:g}, d={c.d:g}, "
+        base = f" (base {self.base})" if self.base and self.base != self.name else ""
+        return (f"{self.name}{base}: N={self.n_cases}{het}, a={c.a:g}, b={c.b:g}, c={c.c:g}, d={c.d:g}, "
                 f"e={c.e:g}, alpha={self.alpha:g}, beta={self.beta:g}, m={c.m:g}, "
                 f"band=[{c.T_l:g}, {c.T_u:g}]")

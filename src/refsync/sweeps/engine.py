@@ -60,15 +60,11 @@ class SweepError(SimulationError):
 # -- the work of one chunk (runs on a worker) --------------------------------------------------
 @functools.lru_cache(maxsize=64)
 def _references(plant, metric: str):
-    """Orbit, peak levels and overlap reference of a plant: computed once per worker process
-    (they cost ~0.1 s, far more than a small chunk's simulation)."""
-    from ..analysis.levels import peak_levels
-    from ..analysis.orbit import find_orbit
-    from ..analysis.sync import orbit_pair_open_share
-    orbit = find_orbit(plant)
-    levels = peak_levels(plant, orbit)
-    ref = orbit_pair_open_share(plant, orbit) if metric == "overlap" else None
-    return orbit, levels, ref
+    """Orbit, peak levels and overlap reference of a plant (None where it has none, for the
+    orbit-free metrics): computed once per worker process (they cost ~0.1 s, far more than a
+    small chunk's simulation)."""
+    from ..analysis.prevalence import reference_context
+    return reference_context(plant, metric)
 
 
 def _kernel_threads(threads):
@@ -113,7 +109,8 @@ def run_chunk(job: dict) -> dict:
                  "seed_offset": job["start"],
                  "n_sync_peaks": int(dw.n_sync_peaks), "n_desync_peaks": int(dw.n_desync_peaks),
                  "levels": res.levels, "overlap_reference": res.overlap_reference,
-                 "init": res.init, "kernel_seconds": res.kernel_seconds,
+                 "init": res.init, "init_source": res.init_source, "base": res.base,
+                 "kernel_seconds": res.kernel_seconds,
                  "seconds": time.perf_counter() - started, "host": socket.gethostname(),
                  "pid": os.getpid(), "worker": worker, "refsync": __version__,
                  "ci_method": CI_METHOD, "confidence": CONFIDENCE},
@@ -129,8 +126,9 @@ def combine_chunks(parts: list[dict], metric: str, ci: str = CI_METHOD) -> dict:
     parts = sorted(parts, key=lambda p: p["start"])
     values = np.concatenate([np.asarray(p["per_trajectory"]["value"], dtype=float)
                              for p in parts])
-    upper = None if metric == "overlap" else 1.0
-    f, lo, hi = confidence_interval(values, ci, CONFIDENCE, upper, parts[0]["seed"])
+    from ..analysis.sync import METRIC_UPPER
+    f, lo, hi = confidence_interval(values, ci, CONFIDENCE, METRIC_UPPER.get(metric, 1.0),
+                                    parts[0]["seed"])
     cat = {k: np.concatenate([np.asarray(p["arrays"][k]) for p in parts]) for k in DWELL_ARRAYS}
     n_sync = sum(int(p["meta"]["n_sync_peaks"]) for p in parts)
     n_desync = sum(int(p["meta"]["n_desync_peaks"]) for p in parts)
