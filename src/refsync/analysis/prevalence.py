@@ -54,6 +54,11 @@ from .sync import (METRIC_UNITS, METRIC_UPPER, METRICS, ORBIT_FREE_METRICS, ORBI
 
 CI_METHODS = ("t", "bca")
 BATCH = 256  # trajectories simulated at once: bounds the memory of the event tables
+EVENT_VALUES = 1 << 26  # values (8 bytes) the event tables of one batch may hold, about
+# (fewer trajectories per batch for large plants; at least one)
+# Metrics computed from the switching times alone: their runs record no states (for N = 1000
+# cases the states at every switching cost far more memory and time than the run).
+STATE_FREE_METRICS = ("chi", "coincidence", "phase")
 
 
 @dataclass
@@ -181,26 +186,21 @@ def reference_context(plant: Plant, metric: str, orbit=None, levels=None,
     calls :func:`estimate_prevalence` many times with the same plant).
 
     The orbit-relative metrics (``peak``, ``overlap``) need the synchronized orbit: without
-    one they raise :class:`InputError` naming ``source`` and the orbit-free metrics. For the
-    orbit-free metrics the orbit is looked for only where it is cheap, on identical cases (the
-    diagonal method); on heterogeneous cases (where the search follows up to 4000 periods) it
-    is not, and the estimate starts from :func:`refsync.analysis.sync.spread_start`.
+    one they raise :class:`InputError` naming ``source`` and the orbit-free metrics. The
+    orbit-free metrics need none of the three (the start is chosen by :func:`default_start`).
     """
     try:
         hash(plant)
         refs, overlap = _references, _overlap_reference
     except TypeError:  # a plant built with unhashable fields: no cache
         refs, overlap = _references.__wrapped__, _overlap_reference.__wrapped__
-    needs_orbit = metric in ORBIT_METRICS
-    if (orbit is None or levels is None) and (needs_orbit or plant.identical_cases()):
+    if (orbit is None or levels is None) and metric in ORBIT_METRICS:
         try:
             c_orbit, c_levels = refs(plant)
         except SimulationError as exc:
-            if needs_orbit:
-                v.fail(source, metric, "an orbit-free metric: " + ", ".join(ORBIT_FREE_METRICS),
-                       f"relative to the synchronized orbit, which plant {plant.name!r} does "
-                       f"not have ({exc})")
-            c_orbit, c_levels = None, None
+            v.fail(source, metric, "an orbit-free metric: " + ", ".join(ORBIT_FREE_METRICS),
+                   f"relative to the synchronized orbit, which plant {plant.name!r} does "
+                   f"not have ({exc})")
         orbit = orbit if orbit is not None else c_orbit
         levels = levels if levels is not None else c_levels
     if metric == "overlap" and overlap_reference is None:
@@ -211,13 +211,75 @@ def reference_context(plant: Plant, metric: str, orbit=None, levels=None,
 _context = reference_context  # the former private name
 
 
-def default_start(plant: Plant, orbit) -> tuple[list[float], str]:
-    """The initial state used without ``init``, and where it comes from: the synchronized
-    orbit's cut-out state (``"orbit"``) when the plant has an asymptotically stable one, else
-    temperatures spread over the bands (``"spread"``, :func:`refsync.analysis.sync.spread_start`)."""
-    if orbit is not None and orbit.stable:
-        return orbit_start(plant, orbit), "orbit"
+def default_start(plant: Plant, orbit=None) -> tuple[list[float], str]:
+    """The initial state used without ``init``, and where it comes from.
+
+    * ``"orbit"``: the synchronized orbit's cut-out state, when the plant has an asymptotically
+      stable one: ``orbit`` when given (the orbit-relative metrics compute it); else, for
+      identical cases, the orbit on the diagonal (:func:`synchronized_start`);
+    * ``"spread"``: otherwise (an unstable or no synchronized orbit, or heterogeneous cases
+      with an orbit-free metric, whose orbit search follows up to 4000 periods), temperatures
+      spread evenly over each case's band (:func:`refsync.analysis.sync.spread_start`).
+    """
+    if orbit is not None:
+        if orbit.stable:
+            return orbit_start(plant, orbit), "orbit"
+    elif plant.identical_cases():
+        try:
+            hash(plant)
+            start, stable = synchronized_start(plant)
+        except TypeError:
+            start, stable = synchronized_start.__wrapped__(plant)
+        if stable:
+            return start, "orbit"
     return spread_start(plant), "spread"
+
+
+@functools.lru_cache(maxsize=64)
+def synchronized_start(plant: Plant) -> tuple[list[float] | None, bool]:
+    """For identical cases: the cut-out state of the synchronized orbit (degrees C, bar) and
+    whether it is asymptotically stable, without the N-case orbit search (whose root finding
+    simulates all N cases ~100 times: minutes for N = 1000).
+
+    On the diagonal the N cases move as one, so the orbit is that of two cases with the
+    pressure step N m / 2 each (the same total N m): found by :func:`find_orbit` on that
+    plant (for N = 2 it is the plant itself). The offset multiplier is then measured on the
+    N-case plant from that orbit, as :func:`find_orbit` does; stable when both multipliers
+    are below 1 in modulus. ``(None, False)`` when there is no orbit.
+    """
+    import dataclasses
+    from .orbit import find_orbit
+    N, c = plant.n_cases, plant.cases[0]
+    reduced = plant if N == 2 else plant.replace(cases=(dataclasses.replace(c, m=c.m * N / 2),) * 2)
+    try:
+        o = find_orbit(reduced)
+        start = orbit_start(reduced, o)
+        start = [start[0]] * N + [start[-1]]
+        if N == 2:
+            return start, bool(o.stable)
+        mult = _offset_multiplier(plant, start[-1], o.period_s, 1e-5)
+    except SimulationError:
+        return None, False
+    return start, bool(abs(mult) < 1.0 and abs(o.pressure_multiplier) < 1.0)
+
+
+def _offset_multiplier(plant: Plant, p_star: float, period: float, offset: float) -> float:
+    """The per-period contraction of a small offset of case 2 from the others, measured as
+    :func:`refsync.analysis.orbit.find_orbit` does (median ratio of successive opening lags
+    after the first period), from a run that records no states: the states of N = 1000 cases
+    at every switching cost far more than the run."""
+    from ..simulation import simulate
+    from .orbit import opening_lags
+    c = plant.cases[0]
+    state = [c.T_l] * plant.n_cases + [p_star]
+    state[1] = c.T_l + offset
+    run = simulate(plant, 9.0 * period, [state], record_states=False, progress=False)
+    lags = opening_lags(run.events, plant.n_cases, case=2)[:7]
+    merged = np.nonzero(lags == 0.0)[0]
+    lags = lags[: merged[0]] if len(merged) else lags
+    if len(lags) < 4:
+        raise SimulationError("could not follow the offset between the cases for 4 periods")
+    return float(np.median(lags[2:] / lags[1:-1]))
 
 
 @functools.lru_cache(maxsize=64)
@@ -285,11 +347,14 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
     else:
         init_source = "given"
     values, dwell_parts, kernel, n_peaks = [], [], 0.0, 0
-    for lo in range(0, n, BATCH):
-        m = min(BATCH, n - lo)
+    states = metric not in STATE_FREE_METRICS
+    batch = _batch_size(plant, t_end, states)
+    for lo in range(0, n, batch):
+        m = min(batch, n - lo)
         run = simulate(plant, t_end, init if np.ndim(init) == 1 or np.shape(init)[0] == 1
                        else np.asarray(init)[lo:lo + m], valves=valves, noise=noise, n=m, seed=seed,
-                       threads=threads, seed_offset=seed_offset + lo, progress=False)
+                       threads=threads, seed_offset=seed_offset + lo, progress=False,
+                       record_states=states)
         kernel += run.kernel_seconds
         vals, episodes = sync_measure(run, metric, t_end, levels=levels,
                                       overlap_reference=overlap_reference, burn_in=burn_in)
@@ -312,6 +377,17 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
         wall_seconds=time.perf_counter() - started,
         init=np.asarray(init, dtype=float).tolist(), init_source=init_source,
         base=getattr(plant, "base", "") or plant.name, n_cases=plant.n_cases)
+
+
+def _batch_size(plant: Plant, t_end: float, states: bool) -> int:
+    """Trajectories simulated at once: at most :data:`BATCH`, and few enough that their event
+    tables stay near :data:`EVENT_VALUES` values (two switchings per case per closed phase,
+    the shortest period there is; a table with states holds N + 6 values per switching)."""
+    t_closed = min(math.log((c.b / c.a - c.T_l) / (c.b / c.a - c.T_u)) / c.a
+                   for c in plant.cases)
+    per_trajectory = 2.0 * plant.n_cases * (t_end / t_closed + 1.0) * (
+        plant.n_cases + 6 if states else 5)
+    return int(max(1, min(BATCH, EVENT_VALUES // per_trajectory)))
 
 
 def _no_dwell(t_end: float, burn_in: float) -> DwellTimes:

@@ -591,7 +591,10 @@ def sync_measure(result, metric: str, t_end: float, *, levels=None, overlap_refe
     episodes (used for the dwell times)."""
     N = result.n_cases
     n = result.n_trajectories
-    episodes = cooling_episodes(result.events, N, n_trajectories=n,
+    events = result.events
+    if "P" not in events.columns:  # a run without states: the episodes have no peak pressure
+        events = events.assign(P=np.nan)
+    episodes = cooling_episodes(events, N, n_trajectories=n,
                                 init_valves=result.init_valves, t0=t0, init_P=result.init[:, N])
     if metric == "peak":
         values = peak_share(episodes, levels, n, burn_in, t_end)
