@@ -83,3 +83,17 @@ def test_check_config_command(tmp_path):
     bad = write(tmp_path, '[[cases]]\nT_u = 4.5\n', "bad.toml")
     p = cli("check-config", str(bad))
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "n_cases = 1" in p.stderr
+
+
+def test_documented_plant_files_load_without_warnings():
+    from pathlib import Path
+    files = sorted((Path(__file__).resolve().parents[1] / "docs" / "plants").glob("*.toml"))
+    assert len(files) >= 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConfigWarning)
+        plants = {p.stem: load_config(p) for p in files}
+    assert plants["store-10"].n_cases == 10 and not plants["store-10"].identical_cases()
+    assert plants["store-1000"].n_cases == 1000
+    phys = plants["physical-3500W"]
+    assert phys.base == "physical" and phys.alpha == pytest.approx(0.064)
+    assert phys.cases[3].T_u == 4.0 and phys.cases[0].m == pytest.approx(1 / 23 / 2)

@@ -3,13 +3,20 @@ switching noise, with a 95 % confidence interval across trajectories.
 
 :func:`estimate_prevalence` simulates ``n`` trajectories of the noisy system
 (:func:`refsync.simulate`, exact event-driven method by default) from the synchronized orbit's
-cut-out state (the paper's (0, 0, 15.23), valves closed) and computes, per trajectory, one of
-the measures of :mod:`refsync.analysis.sync`:
+cut-out state (the paper's (0, 0, 15.23), valves closed) where the plant has a stable one, else
+from temperatures spread evenly over the bands (:func:`default_start`), and computes, per
+trajectory, one of the measures of :mod:`refsync.analysis.sync`:
 
 * ``peak`` (default): the share of synchronized cooling-episode peaks (measure (a));
 * ``overlap``: the share of time valves are open together relative to the synchronized orbit
   (measure (b));
-* ``phase``: the time-averaged Kuramoto order parameter of the opening phases (measure (c)).
+* ``phase``: the time-averaged Kuramoto order parameter of the opening phases (measure (c));
+* ``chi``: the Golomb-Rinzel synchrony index (measure (d));
+* ``coincidence``: the pair co-opening time relative to independent valves (measure (e));
+* ``peak_mean``, ``peak_p99``, ``peak_max``: statistics of the episode peaks, bar (measure (f)).
+
+``peak`` and ``overlap`` are relative to the synchronized orbit and refuse a plant without one
+(:class:`InputError` naming the others); the rest need no orbit.
 
 ``f`` is the mean of the per-trajectory values (each trajectory weighs the same; over the
 same horizon they hold nearly the same number of peaks).
@@ -17,8 +24,8 @@ same horizon they hold nearly the same number of peaks).
 Confidence interval (``ci_method``):
 
 * ``"t"`` (default): Student-t on the per-trajectory values,
-  f +- t_{0.975, n-1} s / sqrt(n), clipped to [0, 1] for ``peak`` and ``phase`` (shares) and
-  below at 0 for ``overlap``. Trajectories are independent (one random stream each), so the
+  f +- t_{0.975, n-1} s / sqrt(n), clipped to [0, 1] for ``peak``, ``phase`` and ``chi``
+  and below at 0 for the others (:data:`refsync.analysis.sync.METRIC_UPPER`). Trajectories are independent (one random stream each), so the
   per-trajectory values are i.i.d.; the t interval's coverage is checked on synthetic Beta and
   Bernoulli values in ``tests/test_prevalence.py``.
 * ``"bca"``: the bias-corrected accelerated bootstrap (:func:`scipy.stats.bootstrap`, 9999

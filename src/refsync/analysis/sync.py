@@ -37,6 +37,31 @@ state ``T_1..T_N`` degrees C, ``P`` bar at the switching). Three measures:
     merged opening times (the phases are linear there). R = 1 on the synchronized orbit;
     for N = 2 cases opening at a fixed lag L in a period T_p, R = |cos(pi L / T_p)|.
 
+**Orbit-free measures** (for every plant, with or without a synchronized orbit; see
+``docs/synchronization.md``). The valves are piecewise constant between switchings, so every
+time average below is an exact sum of interval lengths (:func:`valve_occupancy`); rows with
+``case == 0`` (stage changes of a compressor rack) are ignored by the valve measures.
+
+(d) **chi**, the synchrony index of Golomb and Rinzel: with s(t) = (1/N) sum_i delta_i(t),
+    chi^2 = Var_t[s] / ((1/N) sum_i Var_t[delta_i]) over the counted window, in [0, 1]:
+    1 when all valves move together, about 1/sqrt(N) for independent cases.
+
+(e) **The open-valve distribution**: the time share with k = 0..N valves open, beside the
+    independent-phase baseline, the Poisson-binomial law of N independent valves open with
+    their measured duty cycles p_i. Its scalar, **coincidence** = E_t[n (n - 1)] /
+    E_PB[n (n - 1)]: how many times more often than chance two valves are open together (1 for
+    independent cases, 1 / p for identical cases always open together, 0 when no two valves
+    ever overlap). It is the pair co-opening time of (b) relative to chance instead of to the
+    orbit.
+
+(f) **Episode peak statistics**: the mean, 99th percentile and maximum (bar) of the episode
+    peaks of (a), per trajectory, with no reference level (``peak_mean``, ``peak_p99``,
+    ``peak_max``). They need cooling episodes that end: with many cases some valve is nearly
+    always open, and a trajectory without a complete episode in the window has no value.
+
+(c) above, the phase order parameter, needs no orbit either: its phases come from each
+case's own openings.
+
 **Dwell times.** The peak classification splits each trajectory's complete episodes into
 runs of consecutive synchronized or desynchronized episodes (*dwell episodes*). A dwell
 episode lasts from its first cooling episode's start to the start of the next dwell episode,

@@ -31,7 +31,9 @@ def command(path, as_json):
                    f"by {sz['m_scale']:.6g}")
     for table, keys in rep["set_in_file"].items():
         click.echo(f"  set in the file, {table}: {', '.join(keys)}")
-    click.echo(f"  from the base {rep['base']!r}: {', '.join(rep['from_base']) or '(nothing)'}")
+    origin = ("derived from the [physical] table and Table 1" if rep["derived_from_physical"]
+              else f"from the base {rep['base']!r}")
+    click.echo(f"  {origin}: {', '.join(rep['from_base']) or '(nothing)'}")
     keys = list(rep["ranges"])
     if rep["n_cases"] <= SHOWN_CASES:
         click.echo("  case " + " ".join(f"{k:>11}" for k in keys))

@@ -48,6 +48,7 @@ def config_report(path, source: str | None = None) -> dict:
     return {"file": str(path), "name": plant.name, "base": plant.base,
             "n_cases": plant.n_cases, "identical_cases": plant.identical_cases(),
             "alpha": plant.alpha, "beta": plant.beta, "sizing": dict(plant.sizing),
-            "set_in_file": set_in_file, "from_base": from_base, "ranges": ranges,
+            "set_in_file": set_in_file, "from_base": from_base,
+            "derived_from_physical": "physical" in data, "ranges": ranges,
             "cases": cases,
             "warnings": [str(w.message) for w in caught if issubclass(w.category, ConfigWarning)]}
