@@ -21,6 +21,7 @@ from pathlib import Path
 import refsync
 from refsync.analysis.prevalence import estimate_prevalence
 from refsync.model.config import load_config, plant_from_dict
+from refsync.results.io import json_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG = ROOT / "docs" / "figures" / "synchronization_chi.png"
@@ -101,8 +102,7 @@ def main():
     plot(out["figure"])
     out["seconds"] = time.perf_counter() - started
     out["command"] = "PYTHONPATH=src python scripts/synchronization_measures.py"
-    OUT.write_text(json.dumps(out, indent=1, allow_nan=False, default=lambda x: None)
-                   .replace("NaN", "null"))
+    OUT.write_text(json.dumps(json_ready(out), indent=1, allow_nan=False) + "\n")
     rows = out["figure"]
     print("\nchi for the figure (identical / store):\n")
     print("| N | " + " | ".join(f"eps {e:g}" for e in EPS) + " |")

@@ -367,8 +367,8 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
                                       overlap_reference=overlap_reference, burn_in=burn_in)
         values.append(vals)
         n_peaks += len(_counted(episodes, burn_in, t_end))
-        dwell_parts.append(dwell_times(episodes, levels, t_end, burn_in) if levels is not None
-                           else _no_dwell(t_end, burn_in))
+        dwell_parts.append(dwell_times(episodes, levels, t_end, burn_in)
+                           if levels is not None and states else _no_dwell(t_end, burn_in))
     per = np.concatenate(values)
     dwell = _merge_dwell(dwell_parts)
     f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, METRIC_UPPER[metric], seed)

@@ -617,8 +617,11 @@ def sync_measure(result, metric: str, t_end: float, *, levels=None, overlap_refe
     N = result.n_cases
     n = result.n_trajectories
     events = result.events
-    if "P" not in events.columns:  # a run without states: the episodes have no peak pressure
-        events = events.assign(P=np.nan)
+    if "P" not in events.columns:
+        # A run without states (the switching-time metrics): the episodes are still counted,
+        # each placed at its last switching (where the presets' peaks lie) by standing the
+        # time in for P; their peak_P is then no pressure and must not be classified.
+        events = events.assign(P=events["t"].to_numpy(float))
     episodes = cooling_episodes(events, N, n_trajectories=n,
                                 init_valves=result.init_valves, t0=t0, init_P=result.init[:, N])
     if metric == "peak":

@@ -111,13 +111,15 @@ def _table(results, plot_path):
                    f"(threshold {lv['threshold']:.4f} bar)")
     units = METRIC_UNITS.get(r0.metric, "")
     name = "f" if not units else f"f ({units})"
-    click.echo(f"  {'eps':>8} {name:>9} {'95% CI':>19} {'peaks':>7} {'sync dwell':>11} "
-               f"{'desync dwell':>13}")
+    dwell = f" {'sync dwell':>11} {'desync dwell':>13}" if lv else ""
+    click.echo(f"  {'eps':>8} {name:>9} {'95% CI':>19} {'peaks':>7}{dwell}")
     for r in results:
         eps = r.epsilon if isinstance(r.epsilon, float) else max(r.epsilon)
         ci = f"[{_v(r.ci_low)}, {_v(r.ci_high)}]"
-        click.echo(f"  {eps:>8.4g} {_v(r.f):>9} {ci:>19} {r.n_peaks:>7d} "
-                   f"{_s(r.dwell['sync_mean_s']):>11} {_s(r.dwell['desync_mean_s']):>13}")
+        dwell = (f" {_s(r.dwell['sync_mean_s']):>11} {_s(r.dwell['desync_mean_s']):>13}"
+                 if lv else "")
+        click.echo(f"  {eps:>8.4g} {_v(r.f):>9} {ci:>19} {r.n_peaks:>7d}{dwell}")
+    click.echo("  (peaks: complete cooling episodes counted)")
     if lv:
         click.echo("  (dwell: mean length of complete runs of synchronized / desynchronized "
                    "peaks)")
