@@ -25,9 +25,10 @@ Confidence interval (``ci_method``):
 
 * ``"t"`` (default): Student-t on the per-trajectory values,
   f +- t_{0.975, n-1} s / sqrt(n), clipped to [0, 1] for ``peak``, ``phase`` and ``chi``
-  and below at 0 for the others (:data:`refsync.analysis.sync.METRIC_UPPER`). Trajectories are independent (one random stream each), so the
-  per-trajectory values are i.i.d.; the t interval's coverage is checked on synthetic Beta and
-  Bernoulli values in ``tests/test_prevalence.py``.
+  and below at 0 for the others (:data:`refsync.analysis.sync.METRIC_UPPER`). Trajectories
+  are independent (one random stream each), so the per-trajectory values are i.i.d.; the t
+  interval's coverage is checked on synthetic Beta and Bernoulli values in
+  ``tests/test_prevalence.py``.
 * ``"bca"``: the bias-corrected accelerated bootstrap (:func:`scipy.stats.bootstrap`, 9999
   resamples, seeded by ``seed``), clipped the same way.
 
@@ -50,14 +51,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..results.io import json_ready
 from .. import validation as v
+from ..errors import SimulationError
 from ..model.parameters import Plant
 from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
-from ..errors import SimulationError
-from .sync import (METRIC_UNITS, METRIC_UPPER, METRICS, ORBIT_FREE_METRICS, ORBIT_METRICS, DwellTimes,
-                   _counted, dwell_times, orbit_pair_open_share, orbit_start, spread_start,
-                   sync_measure)
+from ..results.io import json_ready
+from .sync import (METRIC_UNITS, METRIC_UPPER, METRICS, ORBIT_FREE_METRICS, ORBIT_METRICS,
+                   DwellTimes, _counted, dwell_times, orbit_pair_open_share, orbit_start,
+                   spread_start, sync_measure)
 
 CI_METHODS = ("t", "bca")
 BATCH = 256  # trajectories simulated at once: bounds the memory of the event tables
@@ -213,9 +214,6 @@ def reference_context(plant: Plant, metric: str, orbit=None, levels=None,
     if metric == "overlap" and overlap_reference is None:
         overlap_reference = overlap(plant)
     return orbit, levels, overlap_reference
-
-
-_context = reference_context  # the former private name
 
 
 def default_start(plant: Plant, orbit=None) -> tuple[list[float], str]:

@@ -469,8 +469,8 @@ class ValveOccupancy:
         p = self.duty
         chance = np.sum(p, axis=1) ** 2 - np.sum(p * p, axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(chance > _VAR_FLOOR, (second - mean) / np.where(chance > 0, chance, 1.0),
-                            np.nan)
+            ratio = (second - mean) / np.where(chance > 0, chance, 1.0)
+        return np.where(chance > _VAR_FLOOR, ratio, np.nan)
 
     def total_variation(self) -> np.ndarray:
         """Per trajectory, the total-variation distance (0..1) between the measured law of the
