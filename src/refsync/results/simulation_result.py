@@ -76,7 +76,9 @@ class SimulationResult:
 
     def summary(self) -> str:
         p = self.provenance
-        lines = [f"refsync simulate: {p.get('preset')} (N={self.n_cases}), "
+        base = (p.get("plant") or {}).get("base")
+        base = f", base {base}" if base and base != p.get("preset") else ""
+        lines = [f"refsync simulate: {p.get('preset')} (N={self.n_cases}{base}), "
                  f"{self.n_trajectories} trajectories on [{p.get('t0', 0):g}, {p.get('t_end'):g}] s, "
                  f"eps={p.get('epsilon')}, clock={p.get('clock')}, method={p.get('method')}, "
                  f"seed={p.get('seed')}",
