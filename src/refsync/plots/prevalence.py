@@ -7,6 +7,11 @@ METRIC_LABELS = {
     "peak": "f: share of synchronized pressure peaks",
     "overlap": "share of time open together / orbit's",
     "phase": "mean phase order parameter R",
+    "chi": "synchrony index chi",
+    "coincidence": "time two valves open together / chance",
+    "peak_mean": "mean episode peak of P [bar]",
+    "peak_p99": "99th percentile of episode peaks [bar]",
+    "peak_max": "largest episode peak of P [bar]",
 }
 
 
