@@ -3,13 +3,20 @@ switching noise, with a 95 % confidence interval across trajectories.
 
 :func:`estimate_prevalence` simulates ``n`` trajectories of the noisy system
 (:func:`refsync.simulate`, exact event-driven method by default) from the synchronized orbit's
-cut-out state (the paper's (0, 0, 15.23), valves closed) and computes, per trajectory, one of
-the measures of :mod:`refsync.analysis.sync`:
+cut-out state (the paper's (0, 0, 15.23), valves closed) where the plant has a stable one, else
+from temperatures spread evenly over the bands (:func:`default_start`), and computes, per
+trajectory, one of the measures of :mod:`refsync.analysis.sync`:
 
 * ``peak`` (default): the share of synchronized cooling-episode peaks (measure (a));
 * ``overlap``: the share of time valves are open together relative to the synchronized orbit
   (measure (b));
-* ``phase``: the time-averaged Kuramoto order parameter of the opening phases (measure (c)).
+* ``phase``: the time-averaged Kuramoto order parameter of the opening phases (measure (c));
+* ``chi``: the Golomb-Rinzel synchrony index (measure (d));
+* ``coincidence``: the pair co-opening time relative to independent valves (measure (e));
+* ``peak_mean``, ``peak_p99``, ``peak_max``: statistics of the episode peaks, bar (measure (f)).
+
+``peak`` and ``overlap`` are relative to the synchronized orbit and refuse a plant without one
+(:class:`InputError` naming the others); the rest need no orbit.
 
 ``f`` is the mean of the per-trajectory values (each trajectory weighs the same; over the
 same horizon they hold nearly the same number of peaks).
@@ -17,10 +24,11 @@ same horizon they hold nearly the same number of peaks).
 Confidence interval (``ci_method``):
 
 * ``"t"`` (default): Student-t on the per-trajectory values,
-  f +- t_{0.975, n-1} s / sqrt(n), clipped to [0, 1] for ``peak`` and ``phase`` (shares) and
-  below at 0 for ``overlap``. Trajectories are independent (one random stream each), so the
-  per-trajectory values are i.i.d.; the t interval's coverage is checked on synthetic Beta and
-  Bernoulli values in ``tests/test_prevalence.py``.
+  f +- t_{0.975, n-1} s / sqrt(n), clipped to [0, 1] for ``peak``, ``phase`` and ``chi``
+  and below at 0 for the others (:data:`refsync.analysis.sync.METRIC_UPPER`). Trajectories
+  are independent (one random stream each), so the per-trajectory values are i.i.d.; the t
+  interval's coverage is checked on synthetic Beta and Bernoulli values in
+  ``tests/test_prevalence.py``.
 * ``"bca"``: the bias-corrected accelerated bootstrap (:func:`scipy.stats.bootstrap`, 9999
   resamples, seeded by ``seed``), clipped the same way.
 
@@ -43,15 +51,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..results.io import json_ready
 from .. import validation as v
+from ..errors import SimulationError
 from ..model.parameters import Plant
 from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
-from .sync import (METRICS, DwellTimes, dwell_times, orbit_pair_open_share, orbit_start,
-                   sync_measure)
+from ..results.io import json_ready
+from .sync import (METRIC_UNITS, METRIC_UPPER, METRICS, ORBIT_FREE_METRICS, ORBIT_METRICS,
+                   DwellTimes, _counted, dwell_times, orbit_pair_open_share, orbit_start,
+                   spread_start, sync_measure)
 
 CI_METHODS = ("t", "bca")
 BATCH = 256  # trajectories simulated at once: bounds the memory of the event tables
+EVENT_VALUES = 1 << 26  # values (8 bytes) the event tables of one batch may hold, about
+# (fewer trajectories per batch for large plants; at least one)
+# Metrics computed from the switching times alone: their runs record no states (for N = 1000
+# cases the states at every switching cost far more memory and time than the run).
+STATE_FREE_METRICS = ("chi", "coincidence", "phase")
 
 
 @dataclass
@@ -66,12 +81,19 @@ class PrevalenceResult:
     n : trajectories simulated; ``n_valid`` those with a value.
     t_end : s, horizon; ``burn_in`` s, start of the counted window.
     clock : noise clock; ``method`` noise method.
-    metric : ``peak``, ``overlap`` or ``phase``.
+    metric : the measure (:data:`refsync.analysis.sync.METRICS`); ``units`` in ``to_dict``
+        (bar for the ``peak_*`` statistics, else a share or ratio).
     per_trajectory : the per-trajectory values.
     dwell : dwell-time summaries (s) of the peak classification (see
         :meth:`refsync.analysis.sync.DwellTimes.summary`); ``dwell_times`` the distributions.
     levels : the peak levels (bar) used; ``overlap_reference`` the orbit's pair-open share.
     seed, seed_offset : the random streams (trajectory r uses child seed_offset + r of seed).
+    preset : the plant's name; ``base`` the parameter set its missing values came from (a
+        preset name; for a config file its ``preset``, or ``physical`` for a [physical] table).
+    init : the initial state (degrees C, bar); ``init_source`` where it came from:
+        ``orbit`` (the stable synchronized orbit's cut-out), ``spread`` (temperatures spread
+        over the bands: no stable orbit, or heterogeneous cases with an orbit-free metric) or
+        ``given``.
     """
 
     epsilon: float | list
@@ -99,6 +121,9 @@ class PrevalenceResult:
     kernel_seconds: float
     wall_seconds: float
     init: list = field(default_factory=list)
+    init_source: str = "given"
+    base: str = ""
+    n_cases: int = 0
 
     def to_dict(self, per_trajectory: bool = True) -> dict:
         """JSON-ready dict: plain Python numbers, NaN (an undefined value) as None."""
@@ -110,6 +135,8 @@ class PrevalenceResult:
             "seed_offset": self.seed_offset, "preset": self.preset, "n_peaks": self.n_peaks,
             "dwell": dict(self.dwell), "levels": dict(self.levels),
             "overlap_reference": self.overlap_reference, "init": list(self.init),
+            "init_source": self.init_source, "base": self.base, "n_cases": self.n_cases,
+            "units": METRIC_UNITS.get(self.metric, ""),
             "kernel_seconds": self.kernel_seconds, "wall_seconds": self.wall_seconds,
         }
         if per_trajectory:
@@ -160,22 +187,104 @@ def _noise(noise, clock: str | None = None) -> NoiseSpec:
     return NoiseSpec(epsilon=eps, clock=clock or "distance")
 
 
-def _context(plant: Plant, metric: str, orbit=None, levels=None, overlap_reference=None):
-    """The orbit, peak levels and overlap reference a prevalence estimate needs. They depend on
-    the plant only and are cached per plant (a sweep calls :func:`estimate_prevalence` many
-    times with the same plant)."""
+def reference_context(plant: Plant, metric: str, orbit=None, levels=None,
+                      overlap_reference=None, source: str = "argument metric"):
+    """The orbit, peak levels and overlap reference a prevalence estimate needs, each None
+    where the plant has none. They depend on the plant only and are cached per plant (a sweep
+    calls :func:`estimate_prevalence` many times with the same plant).
+
+    The orbit-relative metrics (``peak``, ``overlap``) need the synchronized orbit: without
+    one they raise :class:`InputError` naming ``source`` and the orbit-free metrics. The
+    orbit-free metrics need none of the three (the start is chosen by :func:`default_start`).
+    """
     try:
         hash(plant)
         refs, overlap = _references, _overlap_reference
     except TypeError:  # a plant built with unhashable fields: no cache
         refs, overlap = _references.__wrapped__, _overlap_reference.__wrapped__
-    if orbit is None or levels is None:
-        c_orbit, c_levels = refs(plant)
+    if (orbit is None or levels is None) and metric in ORBIT_METRICS:
+        try:
+            c_orbit, c_levels = refs(plant)
+        except SimulationError as exc:
+            v.fail(source, metric, "an orbit-free metric: " + ", ".join(ORBIT_FREE_METRICS),
+                   f"relative to the synchronized orbit, which plant {plant.name!r} does "
+                   f"not have ({exc})")
         orbit = orbit if orbit is not None else c_orbit
         levels = levels if levels is not None else c_levels
     if metric == "overlap" and overlap_reference is None:
         overlap_reference = overlap(plant)
     return orbit, levels, overlap_reference
+
+
+def default_start(plant: Plant, orbit=None) -> tuple[list[float], str]:
+    """The initial state used without ``init``, and where it comes from.
+
+    * ``"orbit"``: the synchronized orbit's cut-out state, when the plant has an asymptotically
+      stable one: ``orbit`` when given (the orbit-relative metrics compute it); else, for
+      identical cases, the orbit on the diagonal (:func:`synchronized_start`);
+    * ``"spread"``: otherwise (an unstable or no synchronized orbit, or heterogeneous cases
+      with an orbit-free metric, whose orbit search follows up to 4000 periods), temperatures
+      spread evenly over each case's band (:func:`refsync.analysis.sync.spread_start`).
+    """
+    if orbit is not None:
+        if orbit.stable:
+            return orbit_start(plant, orbit), "orbit"
+    elif plant.identical_cases():
+        try:
+            hash(plant)
+            start, stable = synchronized_start(plant)
+        except TypeError:
+            start, stable = synchronized_start.__wrapped__(plant)
+        if stable:
+            return start, "orbit"
+    return spread_start(plant), "spread"
+
+
+@functools.lru_cache(maxsize=64)
+def synchronized_start(plant: Plant) -> tuple[list[float] | None, bool]:
+    """For identical cases: the cut-out state of the synchronized orbit (degrees C, bar) and
+    whether it is asymptotically stable, without the N-case orbit search (whose root finding
+    simulates all N cases ~100 times: minutes for N = 1000).
+
+    On the diagonal the N cases move as one, so the orbit is that of two cases with the
+    pressure step N m / 2 each (the same total N m): found by :func:`find_orbit` on that
+    plant (for N = 2 it is the plant itself). The offset multiplier is then measured on the
+    N-case plant from that orbit, as :func:`find_orbit` does; stable when both multipliers
+    are below 1 in modulus. ``(None, False)`` when there is no orbit.
+    """
+    import dataclasses
+    from .orbit import find_orbit
+    N, c = plant.n_cases, plant.cases[0]
+    reduced = plant if N == 2 else plant.replace(cases=(dataclasses.replace(c, m=c.m * N / 2),) * 2)
+    try:
+        o = find_orbit(reduced)
+        start = orbit_start(reduced, o)
+        start = [start[0]] * N + [start[-1]]
+        if N == 2:
+            return start, bool(o.stable)
+        mult = _offset_multiplier(plant, start[-1], o.period_s, 1e-5)
+    except SimulationError:
+        return None, False
+    return start, bool(abs(mult) < 1.0 and abs(o.pressure_multiplier) < 1.0)
+
+
+def _offset_multiplier(plant: Plant, p_star: float, period: float, offset: float) -> float:
+    """The per-period contraction of a small offset of case 2 from the others, measured as
+    :func:`refsync.analysis.orbit.find_orbit` does (median ratio of successive opening lags
+    after the first period), from a run that records no states: the states of N = 1000 cases
+    at every switching cost far more than the run."""
+    from ..simulation import simulate
+    from .orbit import opening_lags
+    c = plant.cases[0]
+    state = [c.T_l] * plant.n_cases + [p_star]
+    state[1] = c.T_l + offset
+    run = simulate(plant, 9.0 * period, [state], record_states=False, progress=False)
+    lags = opening_lags(run.events, plant.n_cases, case=2)[:7]
+    merged = np.nonzero(lags == 0.0)[0]
+    lags = lags[: merged[0]] if len(merged) else lags
+    if len(lags) < 4:
+        raise SimulationError("could not follow the offset between the cases for 4 periods")
+    return float(np.median(lags[2:] / lags[1:-1]))
 
 
 @functools.lru_cache(maxsize=64)
@@ -205,10 +314,14 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
     n : number of trajectories (>= 1).
     t_end : s, horizon [0, t_end] (finite, > 0).
     seed : seed of the random streams; ``seed_offset`` the index of the first trajectory's stream.
-    init : initial state T_1..T_N (degrees C), P (bar); default the synchronized orbit's cut-out
-        state (0, 0, 15.23 for the paper preset), valves closed (``valves`` to change them).
+    init : initial state T_1..T_N (degrees C), P (bar); default (:func:`default_start`) the
+        synchronized orbit's cut-out state (0, 0, 15.23 for the paper preset) where the plant
+        has a stable one, else temperatures spread evenly over each case's band; valves closed
+        (``valves`` to change them). The result's ``init_source`` says which.
     burn_in : s, count only episodes peaking (and time) in [burn_in, t_end]; 0 <= burn_in < t_end.
-    metric : ``peak``, ``overlap`` or ``phase`` (see :mod:`refsync.analysis.sync`).
+    metric : one of :data:`refsync.analysis.sync.METRICS`: relative to the synchronized orbit
+        ``peak`` (default), ``overlap``; orbit-free ``chi``, ``coincidence``, ``phase``,
+        ``peak_mean``, ``peak_p99``, ``peak_max`` (see :mod:`refsync.analysis.sync`).
     threads : kernel threads (default all cores).
     ci_method : ``t`` (Student-t, default) or ``bca`` (bootstrap); ``confidence`` its level.
     orbit, levels, overlap_reference : precomputed reference quantities (optional).
@@ -232,35 +345,62 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
     if plant.n_cases < 2:
         v.fail("plant", plant.n_cases, "at least 2 display cases (a synchronization measure)",
                "too few cases")
-    orbit, levels, overlap_reference = _context(plant, metric, orbit, levels, overlap_reference)
+    orbit, levels, overlap_reference = reference_context(plant, metric, orbit, levels,
+                                                         overlap_reference)
     if init is None:
-        init = orbit_start(plant, orbit)
+        init, init_source = default_start(plant, orbit)
+    else:
+        init_source = "given"
     values, dwell_parts, kernel, n_peaks = [], [], 0.0, 0
-    for lo in range(0, n, BATCH):
-        m = min(BATCH, n - lo)
+    states = metric not in STATE_FREE_METRICS
+    batch = _batch_size(plant, t_end, states)
+    for lo in range(0, n, batch):
+        m = min(batch, n - lo)
         run = simulate(plant, t_end, init if np.ndim(init) == 1 or np.shape(init)[0] == 1
                        else np.asarray(init)[lo:lo + m], valves=valves, noise=noise, n=m, seed=seed,
-                       threads=threads, seed_offset=seed_offset + lo, progress=False)
+                       threads=threads, seed_offset=seed_offset + lo, progress=False,
+                       record_states=states)
         kernel += run.kernel_seconds
         vals, episodes = sync_measure(run, metric, t_end, levels=levels,
                                       overlap_reference=overlap_reference, burn_in=burn_in)
         values.append(vals)
-        dwell_parts.append(dwell_times(episodes, levels, t_end, burn_in))
+        n_peaks += len(_counted(episodes, burn_in, t_end))
+        dwell_parts.append(dwell_times(episodes, levels, t_end, burn_in)
+                           if levels is not None and states else _no_dwell(t_end, burn_in))
     per = np.concatenate(values)
     dwell = _merge_dwell(dwell_parts)
-    n_peaks = dwell.n_sync_peaks + dwell.n_desync_peaks
-    upper = None if metric == "overlap" else 1.0
-    f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, upper, seed)
+    f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, METRIC_UPPER[metric], seed)
     eps = noise.eps_array(plant)
     return PrevalenceResult(
         epsilon=float(eps[0]) if np.all(eps == eps[0]) else eps.tolist(), f=f, ci_low=ci_lo,
         ci_high=ci_hi, n=n, n_valid=int(np.isfinite(per).sum()), t_end=t_end, burn_in=burn_in,
         clock=noise.clock, method=noise.method, metric=metric, ci_method=ci_method,
         confidence=confidence, per_trajectory=per, dwell=dwell.summary(), dwell_times=dwell,
-        levels=levels.to_dict(), overlap_reference=overlap_reference, seed=seed,
+        levels=levels.to_dict() if levels is not None else {},
+        overlap_reference=overlap_reference, seed=seed,
         seed_offset=seed_offset, preset=plant.name, n_peaks=int(n_peaks), kernel_seconds=kernel,
         wall_seconds=time.perf_counter() - started,
-        init=np.asarray(init, dtype=float).tolist())
+        init=np.asarray(init, dtype=float).tolist(), init_source=init_source,
+        base=getattr(plant, "base", "") or plant.name, n_cases=plant.n_cases)
+
+
+def _batch_size(plant: Plant, t_end: float, states: bool) -> int:
+    """Trajectories simulated at once: at most :data:`BATCH`, and few enough that their event
+    tables stay near :data:`EVENT_VALUES` values (two switchings per case per closed phase,
+    the shortest period there is; a table with states holds N + 6 values per switching)."""
+    t_closed = min(math.log((c.b / c.a - c.T_l) / (c.b / c.a - c.T_u)) / c.a
+                   for c in plant.cases)
+    per_trajectory = 2.0 * plant.n_cases * (t_end / t_closed + 1.0) * (
+        plant.n_cases + 6 if states else 5)
+    return int(max(1, min(BATCH, EVENT_VALUES // per_trajectory)))
+
+
+def _no_dwell(t_end: float, burn_in: float) -> DwellTimes:
+    """Empty dwell times: without the orbit's peak levels there is no classification."""
+    f, i = np.zeros(0), np.zeros(0, dtype=np.int64)
+    return DwellTimes(sync_s=f, desync_s=f, sync_peaks=i, desync_peaks=i, censored_sync_s=f,
+                      censored_desync_s=f, n_sync_peaks=0, n_desync_peaks=0,
+                      meta={"burn_in": burn_in, "t_end": t_end})
 
 
 def _merge_dwell(parts: list[DwellTimes]) -> DwellTimes:
@@ -293,12 +433,14 @@ def prevalence_curve(plant: Plant, epsilons, clock: str = "distance", n: int = 2
                      metric: str = "peak", threads: int | None = None, seed_offset: int = 0, *,
                      method: str = "exact", dt: float | None = None, ci_method: str = "t",
                      confidence: float = 0.95, source: str = "argument epsilons",
-                     progress=None) -> list[PrevalenceResult]:
+                     progress=None, metric_source: str = "argument metric"
+                     ) -> list[PrevalenceResult]:
     """f(eps) on a grid of eps (degrees C, strictly increasing), one
     :class:`PrevalenceResult` each, with common random numbers (the same ``seed`` and
     ``seed_offset`` at every eps; see the module docstring). ``clock``, ``method`` and ``dt``
     define the noise; the other arguments are those of :func:`estimate_prevalence`.
-    ``progress`` is called with each result as it is done."""
+    ``progress`` is called with each result as it is done; ``source`` and ``metric_source``
+    name the eps grid and the metric in error messages."""
     plant = plant.validated()
     eps = validate_epsilons(epsilons, plant, source)
     v.choice(clock, "argument clock", CLOCKS)
@@ -307,7 +449,7 @@ def prevalence_curve(plant: Plant, epsilons, clock: str = "distance", n: int = 2
     if plant.n_cases < 2:
         v.fail("plant", plant.n_cases, "at least 2 display cases (a synchronization measure)",
                "too few cases")
-    orbit, levels, ref = _context(plant, metric)
+    orbit, levels, ref = reference_context(plant, metric, source=metric_source)
     out = []
     for e in eps:
         res = estimate_prevalence(plant, NoiseSpec(epsilon=e, clock=clock, method=method, dt=dt),
