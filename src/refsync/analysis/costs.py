@@ -448,12 +448,13 @@ def summarize(values: pd.DataFrame, ci_method: str = "t", confidence: float = 0.
 
 
 def default_init(plant: Plant) -> list[float]:
-    """The synchronized start: every case at T_l, valves closed; P the synchronized orbit's
-    cut-out pressure without a rack (as ``refsync prevalence``), p_off with a rack."""
+    """The start without ``init``: without a rack the one ``refsync prevalence`` uses
+    (:func:`refsync.analysis.prevalence.default_start`: the synchronized orbit's cut-out state
+    where a stable one exists, else temperatures spread over each band); with a rack every
+    case at T_l, valves closed, P = p_off."""
     if plant.compressor is None:
-        from .orbit import find_orbit
-        from .sync import orbit_start
-        return orbit_start(plant, find_orbit(plant))
+        from .prevalence import default_start
+        return default_start(plant)[0]
     return [float(c.T_l) for c in plant.cases] + [float(plant.compressor.p_off)]
 
 

@@ -91,8 +91,7 @@ def _valve_step(events: pd.DataFrame) -> np.ndarray:
     with ``case = 0`` of a plant with a rack: they change no valve, but their P counts in
     the episode peaks, since P is monotone between any two events)."""
     step = np.where(events["valve"].to_numpy() == 1, 1, -1).astype(np.int64)
-    if "stages" in events.columns:
-        step[events["case"].to_numpy() == 0] = 0
+    step[events["case"].to_numpy() == 0] = 0
     return step
 
 
@@ -186,7 +185,7 @@ def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
                          "the states (simulate with record_states=True)")
     ev, tr, n_open, n0, first = _open_counts(events, n_traj, N, init_valves)
     vstep = _valve_step(ev)
-    if "stages" in ev.columns:
+    if (vstep == 0).any():
         # Stage changes while every valve is closed lie outside the episodes.
         keep = ~((vstep == 0) & (n_open == 0))
         ev, tr, n_open, first, vstep = ev[keep], tr[keep], n_open[keep], first[keep], vstep[keep]

@@ -81,11 +81,10 @@ def run_chunk(job: dict) -> dict:
     ``t_end`` (s), ``burn_in`` (s), ``metric``, ``seed`` (the task's), ``start``, ``stop``,
     ``threads``, ``name``, ``task_id`` and ``coords``.
     """
-    from ..analysis.costs import SWEEP_METRICS
     from ..analysis.prevalence import estimate_prevalence
     started = time.perf_counter()
     plant, metric = job["plant"], job["metric"]
-    if metric in SWEEP_METRICS:
+    if _is_cost_metric(metric):
         return _run_cost_chunk(job, started)
     orbit, levels, ref = _references(plant, metric)
     res = estimate_prevalence(plant, job["noise"], n=job["stop"] - job["start"],
@@ -120,6 +119,14 @@ def run_chunk(job: dict) -> dict:
     }
 
 
+def _is_cost_metric(metric: str) -> bool:
+    """A cost of refsync.analysis.costs that is not also a synchronization measure of
+    refsync.analysis.sync (``chi`` is both: the prevalence path computes it)."""
+    from ..analysis.costs import SWEEP_METRICS
+    from ..analysis.sync import METRICS
+    return metric in SWEEP_METRICS and metric not in METRICS
+
+
 def _run_cost_chunk(job: dict, started: float) -> dict:
     """A chunk of a sweep whose metric is a cost (refsync.analysis.costs): the per-trajectory
     values of that cost; no peaks, so the dwell-time samples are empty."""
@@ -152,8 +159,7 @@ def _run_cost_chunk(job: dict, started: float) -> dict:
 def combine_chunks(parts: list[dict], metric: str, ci: str = CI_METHOD) -> dict:
     """A task's results from its chunks (ordered by ``start``): f and the confidence interval
     from all per-trajectory values, the dwell summaries from all dwell-time samples."""
-    from ..analysis.costs import SWEEP_METRICS
-    if metric in SWEEP_METRICS:
+    if _is_cost_metric(metric):
         return _combine_cost_chunks(parts, metric, ci)
     from ..analysis.prevalence import confidence_interval
     from ..analysis.sync import DwellTimes

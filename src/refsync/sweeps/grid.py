@@ -260,7 +260,7 @@ def sweep_spec(plants=("paper",), epsilon=(0.0,), *, cases=None, clocks=("distan
     seed = v.as_int(seed, src["seed"], 0)
     burn_in = v.in_range(burn_in, src["burn_in"], 0.0, t_end, hi_open=True)
     from ..analysis.costs import SWEEP_METRICS
-    v.choice(metric, src["metric"], METRICS + SWEEP_METRICS)
+    v.choice(metric, src["metric"], METRICS + tuple(m for m in SWEEP_METRICS if m not in METRICS))
     v.choice(ci, src["ci"], CI_METHODS)
     v.choice(method, src["method"], METHODS)
     if dt is not None:
