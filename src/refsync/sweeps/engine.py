@@ -396,6 +396,37 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
     connect_timeout = v.in_range(connect_timeout, "argument connect_timeout", 0.0, 3600.0,
                                  lo_open=True)
     progress = sys.stderr.isatty() if progress is None else bool(progress)
+
+    def finish(st, computed, n_chunks, n_todo, started):
+        task_rows = [{"task_id": t.task_id, **t.coords(), "seed": t.seed} for t in spec.tasks()]
+
+        def read(names):
+            return [st.read_chunk(n) for n in names]
+        result = _result_from_store(st.path, st.manifest, task_rows, read)
+        result.computed, result.reused = computed, n_chunks - n_todo
+        result.seconds = time.perf_counter() - started
+        if {t["task_id"] for t in st.manifest["tasks"]} == set(result.tasks["task_id"]):
+            st.write_summary(result.summary_dataset())
+        return result
+    return run_tasks(spec, store=store, runner=run_chunk, job=_job, finish=finish,
+                     scheduler=scheduler, workers=workers, threads=threads, progress=progress,
+                     extend=extend, connect_timeout=connect_timeout, src=src)
+
+
+def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None, threads=None,
+              progress=False, extend=False, connect_timeout=DEFAULT_CONNECT_TIMEOUT_S,
+              src=None):
+    """The engine under every kind of task (prevalence sweeps, design rows): open (or resume)
+    the store for ``spec``, run the chunks that are not complete there as
+    ``runner(job(spec, chunk, kernel_threads))`` (locally or on the Dask scheduler), write each
+    result as it arrives, and return ``finish(store, computed, n_chunks, n_todo, started)``,
+    called while the store is still locked.
+
+    ``spec`` provides ``tasks()`` (each with ``task_id``, ``coords()`` and ``seed``),
+    ``chunks(task)`` (each with ``name``) and the fingerprint methods the store checks
+    (``fixed()``, ``grid()``, ``plant_parameters()``); ``runner`` must be importable on the
+    workers (a module-level function)."""
+    src = {"store": "argument store", "scheduler": "argument scheduler", **(src or {})}
     client = cluster = None
     if scheduler is not None:
         # Connect before touching the store: a dead address leaves it as it was.
@@ -414,7 +445,7 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         todo = [c for c in chunks if not st.is_complete(c.name)]
         st.log("run-start", run=run_id, chunks=len(chunks), todo=len(todo),
                scheduler=scheduler, workers=workers, threads=threads)
-        unit = "chunk" if spec.chunk else "task"
+        unit = "chunk" if getattr(spec, "chunk", 0) else "task"
         if todo:
             if client is None:
                 n_workers = min(workers or _cores(), len(todo))
@@ -426,24 +457,18 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
             else:
                 kthreads = threads or 1
             with _progress_bar(len(chunks), len(chunks) - len(todo), progress, unit) as bar:
-                for result in _execute(client, [_job(spec, c, kthreads) for c in todo], run_id):
+                for result in _execute(client, [job(spec, c, kthreads) for c in todo], run_id,
+                                       runner):
                     st.write_chunk(result)
                     st.log("chunk", run=run_id, name=result["name"],
                            worker=result["meta"].get("worker"),
                            seconds=result["meta"].get("seconds"))
                     computed += 1
                     bar.update(1)
-        task_rows = [{"task_id": t.task_id, **t.coords(), "seed": t.seed} for t in spec.tasks()]
-
-        def read(names):
-            return [st.read_chunk(n) for n in names]
-        result = _result_from_store(st.path, st.manifest, task_rows, read)
-        result.computed, result.reused = computed, len(chunks) - len(todo)
-        result.seconds = time.perf_counter() - started
-        if {t["task_id"] for t in st.manifest["tasks"]} == set(result.tasks["task_id"]):
-            st.write_summary(result.summary_dataset())
-        st.log("run-end", run=run_id, computed=computed, seconds=result.seconds)
-        return result
+        out = finish(st, computed, len(chunks), len(todo), started)
+        st.log("run-end", run=run_id, computed=computed,
+               seconds=time.perf_counter() - started)
+        return out
     finally:
         if client is not None:
             client.close()
@@ -452,12 +477,14 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         st.close()
 
 
-def _execute(client, jobs: list[dict], run_id: str):
-    """Yield each job's result as it completes (in this process when ``client`` is None)."""
+def _execute(client, jobs: list[dict], run_id: str, runner=None):
+    """Yield each job's result (``runner(job)``, default :func:`run_chunk`) as it completes
+    (in this process when ``client`` is None)."""
+    runner = runner or run_chunk
     if client is None:
         for job in jobs:
             try:
-                yield run_chunk(job)
+                yield runner(job)
             except RefsyncError:
                 raise
             except Exception as exc:
@@ -465,7 +492,7 @@ def _execute(client, jobs: list[dict], run_id: str):
                     from exc
         return
     from distributed import as_completed
-    futures = [client.submit(run_chunk, job, key=f"refsync-sweep-{run_id}-{job['name']}",
+    futures = [client.submit(runner, job, key=f"refsync-sweep-{run_id}-{job['name']}",
                              pure=False) for job in jobs]
     names = {f.key: job["name"] for f, job in zip(futures, jobs)}
     try:
@@ -484,5 +511,5 @@ def _execute(client, jobs: list[dict], run_id: str):
         client.cancel([f for f in futures if not f.done()])
 
 
-__all__ = ["run_sweep", "load_sweep", "SweepResult", "SweepError", "run_chunk",
+__all__ = ["run_sweep", "run_tasks", "load_sweep", "SweepResult", "SweepError", "run_chunk",
            "combine_chunks", "read_log"]
