@@ -57,7 +57,7 @@ from ..noise.thickening import NoiseSpec
 
 CONFIDENCE = 0.95
 BATCH = 256  # trajectories simulated at once (bounds the memory of the event tables)
-SYNC_METRICS = ("auto", "peak", "chi", "overlap", "phase")
+SYNC_METRICS = ("auto", "peak", "chi", "overlap", "phase", "coincidence")
 DEFAULT_COST = "time_above_T_u"
 TIE_BREAKER = "mean_temperature"
 
@@ -105,11 +105,9 @@ RACK_OBJECTIVES = {
 
 
 def objectives_for(plant: Plant) -> dict[str, Objective]:
-    """The objectives a design of ``plant`` reports, in row order (those this build can
-    compute: see :func:`cost_objectives` and :func:`chi_values`)."""
-    out = {"f": SYNC_OBJECTIVES["f"]}
-    if chi_available():
-        out["chi"] = SYNC_OBJECTIVES["chi"]
+    """The objectives a design of ``plant`` reports, in row order (the costs only where this
+    build has them: see :func:`cost_objectives`)."""
+    out = {"f": SYNC_OBJECTIVES["f"], "chi": SYNC_OBJECTIVES["chi"]}
     if costs_available():
         out.update(COST_OBJECTIVES)
         if plant.compressor is not None:
@@ -120,12 +118,6 @@ def objectives_for(plant: Plant) -> dict[str, Objective]:
 
 
 # -- the APIs of issues 9 and 10 ---------------------------------------------------------------
-def chi_available() -> bool:
-    """True when the orbit-free measure chi (issue 9) is in this build."""
-    from . import sync
-    return "chi" in getattr(sync, "METRICS", ())
-
-
 def costs_available() -> bool:
     """True when :mod:`refsync.analysis.costs` (issue 10) is in this build."""
     import importlib.util
@@ -162,17 +154,12 @@ def cost_objectives(run, plant: Plant, t_end: float, burn_in: float) -> dict[str
 def peak_pressure_objectives(episodes: pd.DataFrame, n: int, burn_in: float,
                              t_end: float) -> dict[str, np.ndarray]:
     """Per trajectory, the mean, 99th percentile and maximum (bar) of the pressure peaks of the
-    complete cooling episodes peaking in [burn_in, t_end] s (NaN for a trajectory with none)."""
-    keep = (episodes["complete"].to_numpy(bool) & (episodes["peak_t"].to_numpy(float) >= burn_in)
-            & (episodes["peak_t"].to_numpy(float) <= t_end))
-    ep = episodes[keep]
-    out = {k: np.full(n, np.nan) for k in PEAK_OBJECTIVES}
-    for r, g in ep.groupby("trajectory"):
-        peaks = g["peak_P"].to_numpy(float)
-        out["peak_pressure_mean"][r] = peaks.mean()
-        out["peak_pressure_p99"][r] = np.percentile(peaks, 99)
-        out["peak_pressure_max"][r] = peaks.max()
-    return out
+    complete cooling episodes peaking in [burn_in, t_end] s (issue 9's
+    :func:`refsync.analysis.sync.episode_peak_stats`; NaN for a trajectory with none)."""
+    from .sync import episode_peak_stats
+    stats = episode_peak_stats(episodes, n, burn_in, t_end)
+    return {"peak_pressure_mean": stats["mean"], "peak_pressure_p99": stats["p99"],
+            "peak_pressure_max": stats["max"]}
 
 
 # -- remedies ----------------------------------------------------------------------------------
@@ -440,53 +427,30 @@ class DesignContext:
 def design_context(plant: Plant, metric: str = "auto", init=None,
                    source: str = "argument metric") -> DesignContext:
     """Resolve ``metric`` (``auto``: peak where the plant has a synchronized orbit, else chi),
-    the references of the orbit-relative measures and the start state."""
-    from ..analysis.levels import peak_levels
-    from ..analysis.orbit import find_orbit
-    from .sync import orbit_pair_open_share, orbit_start
+    the references of the orbit-relative measures and the start state (issue 9's
+    :func:`~refsync.analysis.prevalence.reference_context` and
+    :func:`~refsync.analysis.prevalence.default_start`)."""
+    from .prevalence import default_start, reference_context
     plant = plant.validated()
     metric = v.choice(metric, source, SYNC_METRICS)
     if plant.n_cases < 2:
         v.fail("plant", plant.n_cases, "at least 2 display cases (a synchronization measure)",
                "too few cases")
-    orbit = levels = None
-    try:
-        orbit = find_orbit(plant)
-        levels = peak_levels(plant, orbit)
-    except RefsyncError as exc:
-        if metric in ("peak", "overlap"):
-            raise InputError(f"{source}: {metric!r} needs the plant's synchronized orbit, which "
-                             f"{plant.name} lacks ({exc}); allowed: chi") from None
-        orbit = levels = None
+    resolved = None
     if metric == "auto":
-        metric = "peak" if orbit is not None else "chi"
-    if metric == "chi" and not chi_available():
-        raise InputError(f"{source}: 'chi' is not in this build (the orbit-free measures of "
-                         "issue 9); allowed: peak, overlap, phase for a plant with a "
-                         "synchronized orbit")
-    ref = orbit_pair_open_share(plant, orbit) if metric == "overlap" else None
+        try:
+            resolved = reference_context(plant, "peak", source=source)
+            metric = "peak"
+        except InputError:  # no synchronized orbit
+            metric = "chi"
+    orbit, levels, ref = resolved or reference_context(plant, metric, source=source)
     if init is not None:
-        x = np.asarray(init, dtype=float)
-        init_source = "given"
-    elif orbit is not None:
-        x = np.asarray(orbit_start(plant, orbit), dtype=float)
-        init_source = "synchronized orbit's cut-out state"
+        x, init_source = list(np.asarray(init, dtype=float)), "given"
     else:
-        x = np.asarray(_spread_start(plant), dtype=float)
-        init_source = "temperatures spread evenly over each band, valves closed"
-    return DesignContext(plant=plant, metric=metric, init=tuple(x.tolist()),
+        x, init_source = default_start(plant, orbit)
+    return DesignContext(plant=plant, metric=metric, init=tuple(float(t) for t in x),
                          init_source=init_source, orbit=orbit, levels=levels,
                          overlap_reference=ref)
-
-
-def _spread_start(plant: Plant) -> list[float]:
-    """Issue 9's start of a plant without a synchronized orbit."""
-    from . import prevalence
-    start = getattr(prevalence, "spread_start", None)
-    if start is None:
-        raise InputError("plant: it has no synchronized orbit and this build has no orbit-free "
-                         "start (issue 9); allowed: a plant with a synchronized orbit")
-    return list(start(plant))
 
 
 def _row_start(ctx: DesignContext, plant: Plant) -> list[float]:
@@ -552,8 +516,9 @@ def summarize_row(strategy: str, level: float, objectives: dict, metric: str,
     for name, values in objectives.items():
         d = defs[name]
         upper = d.upper
-        if name == "f" and metric in ("peak", "phase", "chi"):
-            upper = 1.0
+        if name == "f":
+            from .sync import METRIC_UPPER
+            upper = METRIC_UPPER.get(metric)
         mean, lo, hi = mean_interval(values, d.lower, upper)
         row[name], row[f"{name}_ci_low"], row[f"{name}_ci_high"] = mean, lo, hi
         if name == "f":
@@ -728,18 +693,18 @@ def prepare(plant: Plant, strategies, *, targets=(), cost: str = DEFAULT_COST,
             parsed.append(t)
             continue
         name = _TARGET_RE.match(t).group(1) if isinstance(t, str) and _TARGET_RE.match(t) else None
-        _pending(name, missing_costs, src["target"])
+        _pending(name, missing_costs, src["target"], allowed)
         parsed.append(parse_target(t, allowed, src["target"], aliases))
-    _pending(cost, missing_costs, src["cost"])
+    _pending(cost, missing_costs, src["cost"], allowed)
     check_objective(aliases.get(cost, cost), allowed, src["cost"])
     return ctx, rows, parsed, allowed
 
 
-def _pending(name, missing, source):
+def _pending(name, missing, source, allowed):
     if name in missing:
         raise InputError(f"{source}: objective {name!r} is not in this build (the costs of "
                          "issue 10, refsync.analysis.costs, have not landed); allowed: "
-                         "objectives f, " + ", ".join(k for k in PEAK_OBJECTIVES))
+                         "objectives " + ", ".join(allowed))
 
 
 def run_design(plant: Plant, strategies, *, targets=(), cost: str = DEFAULT_COST,

@@ -22,6 +22,7 @@ COMMANDS = [
     ("reproduce", "reproduce"),
     ("sweep", "sweep"),
     ("sweep-plot", "sweep_plot"),
+    ("design", "design"),
 ]
 
 
