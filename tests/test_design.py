@@ -142,8 +142,8 @@ def test_target_semantics():
 
 def test_target_errors_list_the_allowed_names():
     with pytest.raises(InputError) as e:
-        D.parse_target("starts<=120", ["f", "chi", "mean_temperature"], "--target")
-    assert "'starts'" in str(e.value) and "f, chi, mean_temperature" in str(e.value)
+        D.parse_target("starts<=120", ["f", "chi", "temperature_mean_c"], "--target")
+    assert "'starts'" in str(e.value) and "f, chi, temperature_mean_c" in str(e.value)
     for bad in ("f=0.5", "f<=", "<=0.5", "f<=abc"):
         with pytest.raises(InputError):
             D.parse_target(bad, ["f"])
@@ -156,7 +156,7 @@ def test_metric_name_is_an_alias_of_f():
 
 # -- the recommendation rule -----------------------------------------------------------------
 def _rows(*items):
-    return pd.DataFrame([dict(strategy=s, level=lv, f=f, time_above_T_u=c, mean_temperature=m)
+    return pd.DataFrame([dict(strategy=s, level=lv, f=f, share_above_t_u=c, temperature_mean_c=m)
                          for s, lv, f, c, m in items])
 
 
@@ -164,7 +164,7 @@ def test_recommendation_least_cost_among_rows_meeting_targets():
     rows = _rows(("noise", 0.0, 0.9, 0.01, 2.0), ("noise", 0.1, 0.4, 0.05, 2.1),
                  ("noise", 0.2, 0.2, 0.08, 2.2), ("stagger", 1.0, 0.3, 0.03, 1.9))
     rec = D.recommend(rows, [D.Target("f", "<=", 0.5)])
-    assert (rec["strategy"], rec["level"], rec["cost"]) == ("stagger", 1.0, "time_above_T_u")
+    assert (rec["strategy"], rec["level"], rec["cost"]) == ("stagger", 1.0, "share_above_t_u")
     assert rec["cost_value"] == 0.03 and rec["targets_met"][0]["target"] == "f<=0.5"
 
 
@@ -184,7 +184,7 @@ def test_recommendation_tie_breaker_then_smallest_level():
 def test_recommendation_none_when_no_row_meets_every_target():
     rows = _rows(("noise", 0.0, 0.9, 0.01, 2.0), ("noise", 0.1, float("nan"), 0.0, 2.0))
     assert D.recommend(rows, [D.Target("f", "<=", 0.5)]) is None
-    assert D.recommend(rows, [D.Target("f", "<=", 0.95), D.Target("mean_temperature", "<", 1)]) \
+    assert D.recommend(rows, [D.Target("f", "<=", 0.95), D.Target("temperature_mean_c", "<", 1)]) \
         is None
 
 
@@ -210,14 +210,14 @@ def test_one_simulation_per_row(paper, monkeypatch):
         calls.append(1)
         return real(*a, **k)
     monkeypatch.setattr(S, "simulate", counting)
-    res = D.run_design(paper, GRID, targets=["f<=0.5"], cost="peak_pressure_mean", n=2,
+    res = D.run_design(paper, GRID, targets=["f<=0.5"], cost="peak_mean", n=2,
                        t_end=1e4, seed=1)
     assert len(calls) == 5 and len(res.rows) == 5
 
 
 def test_design_api_rows_and_files(paper, tmp_path):
     from refsync.analysis.design_report import write_design
-    res = D.run_design(paper, GRID, targets=["f<=0.5"], cost="peak_pressure_mean", n=2,
+    res = D.run_design(paper, GRID, targets=["f<=0.5"], cost="peak_mean", n=2,
                        t_end=1e4, seed=1)
     assert list(zip(res.rows["strategy"], res.rows["level"])) == [
         ("noise", 0.0), ("noise", 0.1), ("noise", 0.2), ("stagger", 0.0), ("stagger", 1.0)]
@@ -240,7 +240,7 @@ def test_design_api_rows_and_files(paper, tmp_path):
 
 def test_cli_json_shape_and_overwrite(tmp_path):
     args = ["design", "--preset", "paper", "--strategy", GRID[0], "--strategy", GRID[1],
-            "--target", "f<=0.5", "--target", "chi<=0.95", "--cost", "peak_pressure_mean",
+            "--target", "f<=0.5", "--target", "chi<=0.95", "--cost", "peak_mean",
             "--n", "2", "--t-end", "1e4", "--seed", "1", "--threads", "1",
             "--out", str(tmp_path / "o"), "--json"]
     p = cli(*args)
@@ -256,7 +256,7 @@ def test_cli_json_shape_and_overwrite(tmp_path):
     rec = o["recommendation"]
     assert rec["strategy"] == "stagger" and rec["level"] == 1.0
     assert [t["target"] for t in rec["targets_met"]] == ["f<=0.5", "chi<=0.95"]
-    assert rec["cost"] == "peak_pressure_mean" and rec["cost_value"] is not None
+    assert rec["cost"] == "peak_mean" and rec["cost_value"] is not None
     assert json.loads((tmp_path / "o" / "design.json").read_text())["rows"] == o["rows"]
     one_line_error(cli(*args), "exists", "--overwrite")
     assert cli(*args, "--overwrite").returncode == 0
@@ -281,7 +281,7 @@ def test_cli_errors_are_one_line(extra, words):
 def test_store_on_a_dask_cluster_is_resumable(paper, tmp_path):
     from test_sweep_dask import Cluster
     from refsync.sweeps import read_log
-    kw = dict(targets=["f<=0.5"], cost="peak_pressure_mean", n=3, t_end=1e4, seed=2)
+    kw = dict(targets=["f<=0.5"], cost="peak_mean", n=3, t_end=1e4, seed=2)
     local = D.run_design(paper, GRID, **kw)
     cluster = Cluster(tmp_path)
     try:

@@ -19,8 +19,8 @@ trajectories and computes every objective from it, per trajectory:
   peaks, the default where the untreated plant has a synchronized orbit) or ``chi`` (otherwise).
   Orbit-relative measures use the **untreated** plant's references (its synchronized orbit's
   peak level and the single-case peak), so every row is measured on the same scale.
-* the pressure-peak statistics per cooling episode (``peak_pressure_mean``,
-  ``peak_pressure_p99``, ``peak_pressure_max``, bar; the maxima of P over each complete
+* the pressure-peak statistics per cooling episode (``peak_mean``, ``peak_p99``,
+  ``peak_max``, bar; the maxima of P over each complete
   cooling episode peaking in the window);
 * the costs of :mod:`refsync.analysis.costs` (issue 10), through :func:`cost_objectives`.
 
@@ -33,7 +33,7 @@ so a remedy has to break synchronization rather than avoid it.
 
 Targets are conditions such as ``f<=0.5`` (:func:`parse_target`). The recommendation
 (:func:`recommend`): among rows whose estimates (means) meet every target, the least ``cost``
-(default ``time_above_T_u``, then ``mean_temperature`` as tie-breaker); remaining ties go to the
+(default ``share_above_t_u``, then ``temperature_mean_c`` as tie-breaker); remaining ties go to the
 smallest ``|level|`` (the gentlest setting), then to the first row in grid order; None when no
 row meets the targets.
 """
@@ -58,8 +58,8 @@ from ..noise.thickening import NoiseSpec
 CONFIDENCE = 0.95
 BATCH = 256  # trajectories simulated at once (bounds the memory of the event tables)
 SYNC_METRICS = ("auto", "peak", "chi", "overlap", "phase", "coincidence")
-DEFAULT_COST = "time_above_T_u"
-TIE_BREAKER = "mean_temperature"
+DEFAULT_COST = "share_above_t_u"
+TIE_BREAKER = "temperature_mean_c"
 
 
 # -- objectives --------------------------------------------------------------------------------
@@ -78,29 +78,31 @@ SYNC_OBJECTIVES = {
     "f": Objective("f", "1", "the synchronization measure (see metric)", 0.0, None),
     "chi": Objective("chi", "1", "synchrony index of Golomb and Rinzel", 0.0, 1.0),
 }
-PEAK_OBJECTIVES = {
-    "peak_pressure_mean": Objective("peak_pressure_mean", "bar",
-                                    "mean of the cooling episodes' pressure peaks", 0.0),
-    "peak_pressure_p99": Objective("peak_pressure_p99", "bar",
-                                   "99th percentile of the episodes' pressure peaks", 0.0),
-    "peak_pressure_max": Objective("peak_pressure_max", "bar",
-                                   "largest pressure peak of the episodes", 0.0),
+PEAK_OBJECTIVES = {  # issue 9's episode peak statistics (plants without a rack)
+    "peak_mean": Objective("peak_mean", "bar", "mean of the cooling episodes' pressure peaks",
+                           0.0),
+    "peak_p99": Objective("peak_p99", "bar", "99th percentile of the episodes' pressure peaks",
+                          0.0),
+    "peak_max": Objective("peak_max", "bar", "largest pressure peak of the episodes", 0.0),
 }
-#: Costs taken from refsync.analysis.costs (issue 10); the rack ones only with a rack.
+#: Costs from refsync.analysis.costs (issue 10), under its names; the rack ones with a rack.
 COST_OBJECTIVES = {
-    "mean_temperature": Objective("mean_temperature", "degC",
-                                  "time-mean case temperature (mean over cases)"),
-    "time_above_T_u": Objective("time_above_T_u", "1",
-                                "share of time a case is above its cut-in T_u (mean over cases)",
-                                0.0, 1.0),
+    "share_above_t_u": Objective("share_above_t_u", "1", "share of time a case is above its "
+                                 "cut-in temperature T_u (mean over cases)", 0.0, 1.0),
+    "temperature_mean_c": Objective("temperature_mean_c", "degC",
+                                    "time-mean case temperature (mean over cases)"),
+    "temperature_max_c": Objective("temperature_max_c", "degC", "largest case temperature"),
     "valve_cycles_per_hour": Objective("valve_cycles_per_hour", "1/h",
-                                       "valve openings per hour per case", 0.0),
+                                       "valve openings per case per hour (mean over cases)",
+                                       0.0),
 }
 RACK_OBJECTIVES = {
-    "starts_per_day": Objective("starts_per_day", "1/day", "compressor stage starts per day",
+    "starts_per_day": Objective("starts_per_day", "1/day", "compressor (stage) starts per day",
                                 0.0),
-    "pressure_p99": Objective("pressure_p99", "bar",
-                              "99th percentile of the suction pressure over time", 0.0),
+    "stage_changes_per_day": Objective("stage_changes_per_day", "1/day",
+                                       "stage starts and stops per day", 0.0),
+    "pressure_p99_bar": Objective("pressure_p99_bar", "bar",
+                                  "99th percentile of the suction pressure over time", 0.0),
 }
 
 
@@ -133,22 +135,34 @@ def chi_values(run, t_end: float, burn_in: float) -> np.ndarray:
 
 
 def cost_objectives(run, plant: Plant, t_end: float, burn_in: float) -> dict[str, np.ndarray]:
-    """Per-trajectory costs of one simulation from :mod:`refsync.analysis.costs` (issue 10):
-    ``{name: array over trajectories}`` for the names of :data:`COST_OBJECTIVES` (and
-    :data:`RACK_OBJECTIVES` with a rack). Empty when the costs are not in this build."""
+    """Per-trajectory costs of one simulation from
+    :func:`refsync.analysis.costs.trajectory_costs` (issue 10): ``{name: array over
+    trajectories}`` for the names of :data:`COST_OBJECTIVES` (and :data:`RACK_OBJECTIVES` with
+    a rack). Empty when the costs are not in this build."""
     if not costs_available():
         return {}
-    from . import costs
-    table = costs.trajectory_costs(run, plant, t_end=t_end, burn_in=burn_in)
-    df = table.to_pandas() if hasattr(table, "to_pandas") else pd.DataFrame(table)
-    names = dict(COST_OBJECTIVES)
-    if plant.compressor is not None:
-        names.update(RACK_OBJECTIVES)
-    missing = [k for k in names if k not in df.columns]
-    if missing:
-        raise RefsyncError(f"refsync.analysis.costs gives no column {missing[0]!r}; allowed: "
-                           "the costs of issue 10 (" + ", ".join(names) + ")")
-    return {k: df[k].to_numpy(dtype=float) for k in names}
+    from .costs import trajectory_costs
+    names = list(COST_OBJECTIVES) + (list(RACK_OBJECTIVES) if plant.compressor is not None
+                                     else [])
+    if plant.compressor is not None and "stages" not in run.events.columns:
+        raise RefsyncError("the simulation kernels of this build ignore the compressor rack "
+                           "(no 'stages' in the events); the costs of a rack need them")
+    events = run.events
+    groups = dict(tuple(events.groupby("trajectory", sort=True)))
+    empty = events.iloc[:0]
+    out = {k: np.full(run.n_trajectories, np.nan) for k in names}
+    for r in range(run.n_trajectories):
+        c = trajectory_costs(plant, groups.get(r, empty), run.init[r], t_end,
+                             init_valves=run.init_valves[r], burn_in=burn_in,
+                             **_init_stages(run, r))
+        for k in names:
+            out[k][r] = c[k]
+    return out
+
+
+def _init_stages(run, r) -> dict:
+    stages = getattr(run, "init_stages", None)
+    return {} if stages is None else {"init_stages": int(np.ravel(stages)[r])}
 
 
 def peak_pressure_objectives(episodes: pd.DataFrame, n: int, burn_in: float,
@@ -158,8 +172,7 @@ def peak_pressure_objectives(episodes: pd.DataFrame, n: int, burn_in: float,
     :func:`refsync.analysis.sync.episode_peak_stats`; NaN for a trajectory with none)."""
     from .sync import episode_peak_stats
     stats = episode_peak_stats(episodes, n, burn_in, t_end)
-    return {"peak_pressure_mean": stats["mean"], "peak_pressure_p99": stats["p99"],
-            "peak_pressure_max": stats["max"]}
+    return {"peak_mean": stats["mean"], "peak_p99": stats["p99"], "peak_max": stats["max"]}
 
 
 # -- remedies ----------------------------------------------------------------------------------
@@ -616,7 +629,7 @@ class DesignResult:
 
 def recommend(rows, targets, cost: str = DEFAULT_COST) -> dict | None:
     """The recommended row: among the rows whose estimates meet every target, the least
-    ``cost`` (with the default cost, ties broken by ``mean_temperature``); remaining ties to the
+    ``cost`` (with the default cost, ties broken by ``temperature_mean_c``); remaining ties to the
     smallest ``|level|``, then the first in grid order. None when no row meets the targets.
 
     ``rows``: a DataFrame or a list of dicts with ``strategy``, ``level`` and the objectives.
@@ -659,11 +672,12 @@ def _finite(x) -> float:
 
 
 def _rounded(x: float) -> float:
-    """Compare costs to 12 significant digits (so that equal costs computed in different
-    orders count as ties)."""
-    if not math.isfinite(x) or x == 0:
-        return x if math.isfinite(x) else math.inf
-    return float(f"{x:.12g}")
+    """Costs compared to 12 decimals and 12 significant digits: equal costs computed in
+    different orders, and a share of 1e-16 from rounding beside an exact 0, count as ties."""
+    if not math.isfinite(x):
+        return math.inf
+    x = round(x, 12)
+    return 0.0 if x == 0 else float(f"{x:.12g}")
 
 
 def check_objective(name: str, allowed, source: str = "--cost") -> str:
@@ -721,7 +735,7 @@ def run_design(plant: Plant, strategies, *, targets=(), cost: str = DEFAULT_COST
     strategies : items ``"NAME=LO:HI:COUNT"`` (levels evenly spaced) or ``(name, levels)``.
     targets : conditions such as ``"f<=0.5"`` or :class:`Target` objects.
     cost : objective minimised among the rows that meet the targets (default
-        ``time_above_T_u``, ties by ``mean_temperature``).
+        ``share_above_t_u``, ties by ``temperature_mean_c``).
     metric : ``auto`` (peak where the plant has a synchronized orbit, else chi), ``peak``,
         ``chi``, ``overlap``, ``phase``.
     noise : base noise of every row (default none; the ``noise`` remedy replaces its eps with

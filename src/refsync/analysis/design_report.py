@@ -68,8 +68,8 @@ def report_text(result) -> str:
     lines.append("")
     targets = ", ".join(str(t) for t in result.targets) or "none"
     lines.append(f"Targets: {targets}. Cost minimised among the settings that meet them: "
-                 f"{result.cost}" + (", then mean_temperature." if result.cost ==
-                                     "time_above_T_u" else "."))
+                 f"{result.cost}" + (", then temperature_mean_c." if result.cost ==
+                                     "share_above_t_u" else "."))
     lines.append("")
     rec = result.recommendation
     lines.append("## What to set")

@@ -17,7 +17,7 @@ from .common import echo_json, horizon, make_noise, plant_options, progress_want
                    "'starts_per_day<=120' (repeatable; <=, <, >=, >).")
 @click.option("--cost", default=DEFAULT_COST, show_default=True, metavar="NAME",
               help="Objective minimised among the settings that meet the targets (the default "
-                   "breaks ties by mean_temperature).")
+                   "breaks ties by temperature_mean_c).")
 @click.option("--metric", default="auto", show_default=True, metavar="NAME",
               help="Synchronization measure f: auto (peak where the plant has a synchronized "
                    f"orbit, else chi), {', '.join(m for m in SYNC_METRICS if m != 'auto')}.")

@@ -7,14 +7,16 @@ import numpy as np
 LABELS = {
     "f": "sync measure f",
     "chi": "synchrony index chi",
-    "peak_pressure_mean": "mean episode peak P [bar]",
-    "peak_pressure_p99": "p99 episode peak P [bar]",
-    "peak_pressure_max": "max episode peak P [bar]",
-    "mean_temperature": "mean case temperature [°C]",
-    "time_above_T_u": "time share above T_u",
+    "peak_mean": "mean episode peak P [bar]",
+    "peak_p99": "p99 episode peak P [bar]",
+    "peak_max": "max episode peak P [bar]",
+    "temperature_mean_c": "mean case temperature [°C]",
+    "temperature_max_c": "max case temperature [°C]",
+    "share_above_t_u": "time share above T_u",
     "valve_cycles_per_hour": "valve cycles per hour",
     "starts_per_day": "compressor starts per day",
-    "pressure_p99": "p99 suction pressure [bar]",
+    "stage_changes_per_day": "stage changes per day",
+    "pressure_p99_bar": "p99 suction pressure [bar]",
 }
 
 
@@ -91,7 +93,7 @@ def plot_tradeoff(result, x_name=None):
     rows = result.rows
     x_name = x_name or result.cost
     if x_name not in rows.columns:
-        x_name = next((k for k in ("time_above_T_u", "mean_temperature", "peak_pressure_mean")
+        x_name = next((k for k in ("share_above_t_u", "temperature_mean_c", "peak_mean")
                        if k in rows.columns), "f")
     fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
     rack = "starts_per_day" in rows.columns
