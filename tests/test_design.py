@@ -307,12 +307,40 @@ def test_store_on_a_dask_cluster_is_resumable(paper, tmp_path):
                      **{**kw, "n": 4})
 
 
+# -- costs and the rack -------------------------------------------------------------------------
+def test_row_costs_are_those_of_refsync_costs(paper):
+    """The costs of a row come from refsync.analysis.costs on the same simulation as f: they
+    equal estimate_costs at the same noise, seed and start, trajectory by trajectory."""
+    from refsync.analysis.costs import estimate_costs
+    ctx = D.design_context(paper)
+    row = D.evaluate_row(ctx, "noise", 0.1, NoiseSpec(), n=3, t_end=2e4, seed=4)
+    ref = estimate_costs(paper, 0.1, n=3, t_end=2e4, seed=4, init=list(ctx.init))
+    for k in ("share_above_t_u", "temperature_mean_c", "valve_cycles_per_hour"):
+        np.testing.assert_array_equal(row["objectives"][k], ref.per_trajectory[k].to_numpy())
+
+
+def test_store_rows_carry_the_rack_costs():
+    store = refsync.preset("store")
+    res = D.run_design(store, ["noise=0:0.1:2", "stagger=1:1:1"],
+                       targets=["starts_per_day<=1e5", "f<=1"], n=2, t_end=5e3, seed=1)
+    cols = set(res.rows.columns)
+    assert {"starts_per_day", "starts_per_day_ci_low", "pressure_p99_bar", "share_above_t_u",
+            "temperature_mean_c", "valve_cycles_per_hour", "chi"} <= cols
+    assert not any(c.startswith("peak_") for c in cols)  # the rack's pressure costs instead
+    assert (res.rows["starts_per_day"] > 0).all()
+    assert res.recommendation is not None  # every row meets these loose targets
+    with pytest.raises(InputError, match="peak_mean"):
+        D.run_design(store, ["noise=0:0.1:2"], targets=["peak_mean<=1"], n=1, t_end=1e3)
+
+
 # -- the issue's example, reduced ----------------------------------------------------------------
 def test_noise_brings_f_below_half_near_0_14(paper):
-    """The done-when example on a coarser grid and shorter horizon (the full run is in
-    docs/design.md): the least noise that brings f <= 0.5 lies in [0.12, 0.18]."""
-    res = D.run_design(paper, ["noise=0.1:0.2:6"], targets=["f<=0.5"], cost="f", n=10,
-                       t_end=1e5, seed=1)
-    ok = res.rows[res.rows["f"] <= 0.5]
-    assert len(ok) and 0.12 <= ok["level"].min() <= 0.18
-    assert res.rows["f"].iloc[0] > 0.5
+    """The done-when example on a coarser grid and a shorter horizon (the full run is in
+    docs/design.md): the recommended remedy is noise at a level in [0.12, 0.18], the least
+    noise that brings f <= 0.5 (its cost, the time above T_u, grows with the level)."""
+    res = D.run_design(paper, ["noise=0.1:0.2:6"], targets=["f<=0.5"], n=10, t_end=1e5, seed=1)
+    rec = res.recommendation
+    assert rec["strategy"] == "noise" and 0.12 <= rec["level"] <= 0.18
+    below = res.rows[res.rows["level"] < rec["level"]]
+    assert (below["f"] > 0.5).all()
+    assert res.rows["share_above_t_u"].is_monotonic_increasing
