@@ -305,6 +305,9 @@ def test_store_on_a_dask_cluster_is_resumable(paper, tmp_path):
     with pytest.raises(InputError, match="other parameters"):
         D.run_design(paper, GRID, store=store, workers=1, chunk=2,
                      **{**kw, "n": 4})
+    from refsync.sweeps import run_sweep
+    with pytest.raises(InputError, match="holds a design store, not a sweep store"):
+        run_sweep(store=store, workers=1, plants=["paper"], epsilon=[0.0], n=3, t_end=1e4)
 
 
 # -- costs and the rack -------------------------------------------------------------------------

@@ -189,6 +189,10 @@ class SweepStore:
         where = f"{source}: {str(path)!r} was made with other parameters"
         hint = "allowed: the store's parameters, a new --store folder" + \
             ("" if extend else ", or --extend to add grid points")
+        kinds = (old["fixed"].get("kind", "sweep"), new["fixed"].get("kind", "sweep"))
+        if kinds[0] != kinds[1]:  # refsync sweep and refsync design stores
+            raise InputError(f"{source}: {str(path)!r} holds a {kinds[0]} store, not a "
+                             f"{kinds[1]} store; allowed: a {kinds[1]} store or a new folder")
         diff = _differences(old["fixed"], new["fixed"], "")
         if diff:
             raise InputError(f"{where} ({'; '.join(diff[:3])}); allowed: the store's parameters "
