@@ -347,3 +347,15 @@ def test_noise_brings_f_below_half_near_0_14(paper):
     below = res.rows[res.rows["level"] < rec["level"]]
     assert (below["f"] > 0.5).all()
     assert res.rows["share_above_t_u"].is_monotonic_increasing
+
+
+def test_costs_count_time_above_the_untreated_cut_in(paper):
+    """A stagger that raises case 2's band (level < 0) keeps it above the design T_u = 5 for
+    part of every cycle: that counts as time above T_u; lowering the band (level > 0) does
+    not."""
+    ctx = D.design_context(paper)
+    up = D.evaluate_row(ctx, "stagger", -0.5, NoiseSpec(), n=1, t_end=2e4)["objectives"]
+    down = D.evaluate_row(ctx, "stagger", 0.5, NoiseSpec(), n=1, t_end=2e4)["objectives"]
+    assert up["share_above_t_u"][0] > 0.01
+    assert abs(down["share_above_t_u"][0]) < 1e-12
+    assert up["temperature_max_c"][0] == pytest.approx(5.5, abs=1e-9)

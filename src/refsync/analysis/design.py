@@ -22,7 +22,9 @@ trajectories and computes every objective from it, per trajectory:
 * the pressure-peak statistics per cooling episode (``peak_mean``, ``peak_p99``,
   ``peak_max``, bar; the maxima of P over each complete
   cooling episode peaking in the window);
-* the costs of :mod:`refsync.analysis.costs` (issue 10), through :func:`cost_objectives`.
+* the costs of :mod:`refsync.analysis.costs` (issue 10), through :func:`cost_objectives`,
+  measured against the **untreated** plant's bands: ``share_above_t_u`` is the time above the
+  design cut-in T_u (the food's limit), also for a staggered case whose own band was moved.
 
 Every row's means carry a 95 % Student-t interval across trajectories (``_ci_low`` /
 ``_ci_high``). All rows share the same random streams (trajectory r uses child r of
@@ -513,7 +515,9 @@ def evaluate_row(ctx: DesignContext, strategy: str, level: float, base_noise: No
         if plant.compressor is None:
             for k, x in peak_pressure_objectives(episodes, m, burn_in, t_end).items():
                 parts[k].append(x)
-        for k, x in cost_objectives(run, plant, t_end, burn_in).items():
+        # Costs against the untreated plant's limits: the dynamics between events do not
+        # depend on the bands, and the food's limit is the design T_u, not a shifted one.
+        for k, x in cost_objectives(run, ctx.plant, t_end, burn_in).items():
             parts[k].append(x)
     objectives = {k: np.concatenate(x) if x else np.full(n, np.nan) for k, x in parts.items()}
     return {"objectives": objectives, "plant": plant, "noise": noise, "init": init,
