@@ -84,51 +84,60 @@ def plot_objectives(result):
     return fig
 
 
-def plot_tradeoff(result, x_name=None):
-    """The trade-off plane: sync measure f against the temperature cost (the design's cost
-    objective unless ``x_name``), one point per row with its intervals, coloured by remedy;
-    with a rack, each marker is labelled with the compressor starts per day. The recommendation
-    is ringed; targets on f are dashed lines."""
+def plot_tradeoff(result, x_names=None):
+    """The trade-off plane: sync measure f against the temperature costs (panels: the design's
+    cost objective and, where it differs, the mean case temperature), one point per row with
+    its intervals, coloured by remedy and labelled with its level; with a rack the marker size
+    and a number give the compressor starts per day. The recommendation is ringed; targets on
+    f are dashed lines."""
     plt = _agg()
     rows = result.rows
-    x_name = x_name or result.cost
-    if x_name not in rows.columns:
-        x_name = next((k for k in ("share_above_t_u", "temperature_mean_c", "peak_mean")
-                       if k in rows.columns), "f")
-    fig, ax = plt.subplots(figsize=(6.4, 4.6), constrained_layout=True)
+    if x_names is None:
+        x_names = [result.cost] + [k for k in ("temperature_mean_c",) if k != result.cost]
+    x_names = [k for k in x_names if k in rows.columns and k != "f"] or \
+        [k for k in ("peak_mean", "chi") if k in rows.columns][:1]
+    fig, axes = plt.subplots(1, len(x_names), figsize=(5.2 * len(x_names), 4.6), squeeze=False,
+                             sharey=True, constrained_layout=True)
     rack = "starts_per_day" in rows.columns
-    for j, s in enumerate(dict.fromkeys(rows["strategy"])):
-        sub = rows[rows["strategy"] == s].sort_values("level")
-        x, xerr = _err(sub, x_name)
-        y, yerr = _err(sub, "f")
-        ax.errorbar(x, y, xerr=xerr, yerr=yerr, fmt="none", ecolor=f"C{j}", alpha=0.4, lw=0.8)
-        if rack:
-            st = sub["starts_per_day"].to_numpy(float)
-            size = 20 + 180 * st / max(np.nanmax(rows["starts_per_day"].to_numpy(float)), 1e-9)
-            ax.scatter(x, y, s=size, color=f"C{j}", alpha=0.8, label=f"{s} (size: starts/day)")
-            for xi, yi, si in zip(x, y, st):
-                if np.isfinite(si):
-                    ax.annotate(f"{si:.0f}", (xi, yi), fontsize=6, xytext=(3, 3),
-                                textcoords="offset points")
-        else:
-            ax.plot(x, y, "o-", ms=4, color=f"C{j}", label=s, lw=0.8)
-        for xi, yi, lv in zip(x, y, sub["level"].to_numpy(float)):
-            ax.annotate(f"{lv:g}", (xi, yi), fontsize=6, xytext=(-3, -9),
-                        textcoords="offset points", color=f"C{j}")
-    for t in result.targets:
-        if t.objective == "f":
-            ax.axhline(t.value, ls="--", lw=0.8, color="k", label=f"target {t}")
+    top = float(np.nanmax(rows["starts_per_day"].to_numpy(float))) if rack else 1.0
     rec = result.recommendation
-    if rec is not None:
-        r = rows[(rows["strategy"] == rec["strategy"]) & (rows["level"] == rec["level"])].iloc[0]
-        ax.plot([r[x_name]], [r["f"]], "o", ms=16, mfc="none", mec="k", mew=1.5,
-                label=f"recommended: {rec['strategy']} = {rec['level']:g}")
     metric = result.provenance.get("metric")
-    ax.set_xlabel(_label(x_name) + ("  (cost)" if x_name == result.cost else ""))
-    ax.set_ylabel(_label("f", metric))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    for ax, x_name in zip(axes[0], x_names):
+        for j, s in enumerate(dict.fromkeys(rows["strategy"])):
+            sub = rows[rows["strategy"] == s].sort_values("level")
+            x, xerr = _err(sub, x_name)
+            y, yerr = _err(sub, "f")
+            ax.errorbar(x, y, xerr=xerr, yerr=yerr, fmt="none", ecolor=f"C{j}", alpha=0.4,
+                        lw=0.8)
+            if rack:
+                st = sub["starts_per_day"].to_numpy(float)
+                ax.scatter(x, y, s=15 + 150 * st / max(top, 1e-9), color=f"C{j}", alpha=0.7,
+                           label=f"{s} (size, number: starts/day)")
+                for xi, yi, si in zip(x, y, st):
+                    if np.isfinite(si):
+                        ax.annotate(f"{si:.0f}", (xi, yi), fontsize=6, xytext=(4, 3),
+                                    textcoords="offset points")
+            else:
+                ax.plot(x, y, "o-", ms=4, color=f"C{j}", label=s, lw=0.8)
+            for xi, yi, lv in zip(x, y, sub["level"].to_numpy(float)):
+                ax.annotate(f"{lv:g}", (xi, yi), fontsize=6, xytext=(-3, -9),
+                            textcoords="offset points", color=f"C{j}")
+        for t in result.targets:
+            if t.objective == "f":
+                ax.axhline(t.value, ls="--", lw=0.8, color="k", label=f"target {t}")
+        if rec is not None:
+            r = rows[(rows["strategy"] == rec["strategy"])
+                     & (rows["level"] == rec["level"])].iloc[0]
+            ax.plot([r[x_name]], [r["f"]], "o", ms=16, mfc="none", mec="k", mew=1.5,
+                    label=f"recommended: {rec['strategy']} = {rec['level']:g}")
+        role = "  (cost)" if x_name == result.cost else (
+            "  (tie-breaker)" if rec is not None and x_name == rec.get("tie_breaker") else "")
+        ax.set_xlabel(_label(x_name) + role)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel(_label("f", metric))
+    axes[0, -1].legend(fontsize=7, loc="best")
     p = result.provenance
-    ax.set_title(f"{p['preset']}: synchronization against cost (labels: level)\n"
-                 f"n = {p['n']}, horizon {p['t_end']:g} s, seed {p['seed']}", fontsize=9)
+    fig.suptitle(f"{p['preset']}: synchronization against cost (small labels: level)"
+                 + ("" if rec is not None else "; no setting meets every target")
+                 + f"\nn = {p['n']}, horizon {p['t_end']:g} s, seed {p['seed']}", fontsize=9)
     return fig
