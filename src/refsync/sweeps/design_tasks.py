@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import re
 from dataclasses import dataclass
 
@@ -84,7 +85,9 @@ class DesignSpec:
     def fixed(self) -> dict:
         return {"kind": "design", "n": self.n, "t_end": self.t_end, "seed": self.seed,
                 "burn_in": self.burn_in, "metric": self.context.metric,
-                "noise": dataclasses.asdict(self.noise), "init": list(self.context.init),
+                # through JSON, as the stored manifest is (a per-case eps tuple becomes a list)
+                "noise": json.loads(json.dumps(dataclasses.asdict(self.noise))),
+                "init": list(self.context.init),
                 "chunk": self.chunk or None}
 
     def grid(self) -> dict:
