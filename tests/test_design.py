@@ -20,6 +20,23 @@ def cli(*args, timeout=600):
                           text=True, timeout=timeout)
 
 
+class _Run:
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def cli_in_process(capsys, *args):
+    """refsync's main() in this process (as the console script runs it), for fast checks."""
+    from refsync.cli.main import main
+    capsys.readouterr()
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return _Run(code or 0, out.out, out.err)
+
+
 def one_line_error(p, *words):
     assert p.returncode == 2, (p.stdout, p.stderr)
     assert p.stderr.count("\n") == 1 and p.stderr.startswith("refsync: error: "), p.stderr
@@ -259,7 +276,6 @@ def test_cli_json_shape_and_overwrite(tmp_path):
     assert rec["cost"] == "peak_mean" and rec["cost_value"] is not None
     assert json.loads((tmp_path / "o" / "design.json").read_text())["rows"] == o["rows"]
     one_line_error(cli(*args), "exists", "--overwrite")
-    assert cli(*args, "--overwrite").returncode == 0
 
 
 @pytest.mark.parametrize("extra,words", [
@@ -273,8 +289,20 @@ def test_cli_json_shape_and_overwrite(tmp_path):
     ([], ["--strategy", "missing"]),
     (["--strategy", "noise=0:0.2:3", "--scheduler", "tcp://x:1"], ["--scheduler", "--store"]),
 ])
-def test_cli_errors_are_one_line(extra, words):
-    one_line_error(cli("design", "--preset", "paper", "--cost", "f", *extra), *words)
+def test_cli_errors_are_one_line(capsys, extra, words):
+    one_line_error(cli_in_process(capsys, "design", "--preset", "paper", "--cost", "f", *extra),
+                   *words)
+
+
+def test_cli_overwrite_in_process(capsys, tmp_path):
+    args = ["design", "--preset", "paper", "--strategy", "noise=0:0.1:2", "--cost", "f",
+            "--n", "1", "--t-end", "5e3", "--out", str(tmp_path)]
+    first = cli_in_process(capsys, *args)
+    assert first.returncode == 0 and "wrote" in first.stdout and "report.md" in first.stdout
+    one_line_error(cli_in_process(capsys, *args), "exists", "--overwrite")
+    before = (tmp_path / "design.json").stat().st_mtime_ns
+    assert cli_in_process(capsys, *args, "--overwrite").returncode == 0
+    assert (tmp_path / "design.json").stat().st_mtime_ns > before
 
 
 # -- the sweep engine --------------------------------------------------------------------------
