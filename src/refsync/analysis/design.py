@@ -46,7 +46,7 @@ import math
 import operator
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
