@@ -24,6 +24,7 @@ COMMANDS = [
     ("sweep", "sweep"),
     ("sweep-plot", "sweep_plot"),
     ("check-config", "check_config"),
+    ("design", "design"),
 ]
 
 
