@@ -10,6 +10,7 @@ import sys
 
 import click
 
+from .. import interrupt
 from ..errors import InputError, RefsyncError
 
 # Each command lives in its own module refsync.cli.<module> as a click command named ``command``.
@@ -55,11 +56,14 @@ def cli(ctx, debug):
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
+    interrupt.install()
     try:
-        cli.main(args=argv, prog_name="refsync", standalone_mode=False)
+        # make_context + invoke rather than cli.main, which turns KeyboardInterrupt into a
+        # bare Abort (losing the message of an interrupted sweep) and prints a blank line.
+        with cli.make_context("refsync", argv) as ctx:
+            cli.invoke(ctx)
     except click.exceptions.Abort:
-        click.echo("refsync: aborted", err=True)
-        sys.exit(130)
+        _aborted("aborted")
     except click.exceptions.NoSuchOption as exc:
         _fail(f"{exc.format_message()}", 2, debug)
     except click.exceptions.UsageError as exc:
@@ -75,15 +79,24 @@ def main(argv=None) -> int:
         _fail(str(exc), 2, debug)
     except RefsyncError as exc:
         _fail(str(exc), 1, debug)
+    except interrupt.Interrupted as exc:
+        _aborted(str(exc))
     except KeyboardInterrupt:
-        click.echo("refsync: interrupted", err=True)
-        sys.exit(130)
+        _aborted("aborted")
     except BrokenPipeError:
         sys.exit(1)
     except Exception as exc:  # a bug: still one line unless --debug
         _fail(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
               1, debug)
     return 0
+
+
+def _aborted(message: str):
+    """Ctrl-C: one line, exit 130 (128 + SIGINT, as a shell reports it)."""
+    # On a terminal the line starts after the echoed ^C and any progress bar.
+    lead = "\n" if sys.stderr.isatty() else ""
+    click.echo(f"{lead}refsync: {message}", err=True)
+    sys.exit(130)
 
 
 def _fail(message: str, code: int, debug: bool):

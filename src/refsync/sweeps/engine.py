@@ -25,6 +25,7 @@ times); chunks are pure functions of their inputs, so a rerun gives the same num
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
@@ -41,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import __version__
+from .. import __version__, interrupt
 from ..errors import InputError, RefsyncError, SimulationError
 from .grid import Chunk, SweepSpec, chunk_ranges, sweep_spec
 from .store import SweepStore, read_log
@@ -51,6 +52,7 @@ DWELL_ARRAYS = ("sync_s", "desync_s", "sync_peaks", "desync_peaks", "censored_sy
 CONFIDENCE = 0.95
 CI_METHOD = "t"
 DEFAULT_CONNECT_TIMEOUT_S = 5.0
+WORKER_LOG = "workers.log"  # in the store: what local worker processes print on stderr
 
 
 class SweepError(SimulationError):
@@ -337,12 +339,42 @@ def _connect(address: str, timeout: float, source: str):
             from None
 
 
-def _local_cluster(n_workers: int):
+def _local_cluster(n_workers: int, log_path: Path):
+    """A local cluster whose worker processes write their stderr to ``log_path``.
+
+    A Ctrl-C at a terminal reaches the whole process group, worker processes included, and
+    each would print its own KeyboardInterrupt traceback; they inherit the file descriptor 2
+    they are started with, so they get the log file while this process keeps the terminal
+    (this process handles the Ctrl-C and stops them). A Ctrl-C while the cluster starts is
+    held back until it is up (an interrupted start leaves atexit errors behind).
+    """
     from distributed import Client, LocalCluster
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           silence_logs=logging.CRITICAL)
-    return cluster, Client(cluster, set_as_default=False)
+    with interrupt.sigint_deferred(raise_after=True), _stderr_to(log_path):
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None,
+                               silence_logs=logging.CRITICAL)
+        try:
+            client = Client(cluster, set_as_default=False)
+        except BaseException:
+            cluster.close()
+            raise
+    return cluster, client
+
+
+@contextlib.contextmanager
+def _stderr_to(path: Path):
+    """Point file descriptor 2 at ``path`` (appending) while the body runs."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    try:
+        os.dup2(fd, 2)
+        yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(fd)
 
 
 def _progress_bar(total: int, done: int, enabled: bool, unit: str):
@@ -409,6 +441,7 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         raise
     run_id = uuid.uuid4().hex[:12]
     computed = 0
+    chunks: list = []
     try:
         chunks = [c for t in spec.tasks() for c in spec.chunks(t)]
         todo = [c for c in chunks if not st.is_complete(c.name)]
@@ -419,7 +452,7 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
             if client is None:
                 n_workers = min(workers or _cores(), len(todo))
                 if n_workers > 1:
-                    cluster, client = _local_cluster(n_workers)
+                    cluster, client = _local_cluster(n_workers, st.path / WORKER_LOG)
                     kthreads = threads or max(1, _cores() // n_workers)
                 else:
                     kthreads = threads
@@ -433,6 +466,10 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
                            seconds=result["meta"].get("seconds"))
                     computed += 1
                     bar.update(1)
+                    if interrupt.requested():  # a library swallowed the KeyboardInterrupt
+                        raise KeyboardInterrupt
+            if interrupt.requested():
+                raise KeyboardInterrupt
         task_rows = [{"task_id": t.task_id, **t.coords(), "seed": t.seed} for t in spec.tasks()]
 
         def read(names):
@@ -444,12 +481,20 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
             st.write_summary(result.summary_dataset())
         st.log("run-end", run=run_id, computed=computed, seconds=result.seconds)
         return result
+    except KeyboardInterrupt:
+        with interrupt.sigint_deferred():
+            done = sum(st.is_complete(c.name) for c in chunks)
+            st.log("run-interrupted", run=run_id, computed=computed, complete=done)
+        raise interrupt.Interrupted(
+            f"aborted; {done} of {len(chunks)} chunks are in the store {st.path}, rerun the "
+            "same command to resume") from None
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-        st.close()
+        with interrupt.sigint_deferred():
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+            st.close()
 
 
 def _execute(client, jobs: list[dict], run_id: str):

@@ -12,6 +12,7 @@ Layout of a store folder (``docs/sweeps.md``)::
     DIR/log.jsonl            one JSON line per run start / chunk computed / run end
     DIR/summary.nc           per-task results combined from the chunks (rebuilt at the end
                              of every run that completes the grid; derived data)
+    DIR/workers.log          what the local cluster's worker processes print on stderr
     DIR/.lock                held (flock) by the sweep writing the store
 
 A chunk counts as complete only when its marker exists and matches the file's size and hash,
