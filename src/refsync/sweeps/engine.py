@@ -342,23 +342,38 @@ def _connect(address: str, timeout: float, source: str):
 def _local_cluster(n_workers: int, log_path: Path):
     """A local cluster whose worker processes write their stderr to ``log_path``.
 
-    A Ctrl-C at a terminal reaches the whole process group, worker processes included, and
-    each would print its own KeyboardInterrupt traceback; they inherit the file descriptor 2
-    they are started with, so they get the log file while this process keeps the terminal
-    (this process handles the Ctrl-C and stops them). A Ctrl-C while the cluster starts is
+    A Ctrl-C at a terminal reaches the whole process group, worker processes included: they
+    ignore SIGINT once started (:mod:`refsync.sweeps._worker_setup`), and one that gets it
+    while it starts writes its traceback to the log (they inherit the file descriptor 2
+    they are started with), while this process keeps the terminal, handles the Ctrl-C and
+    stops them. A Ctrl-C while the cluster starts is
     held back until it is up (an interrupted start leaves atexit errors behind).
     """
     from distributed import Client, LocalCluster
     with interrupt.sigint_deferred(raise_after=True), _stderr_to(log_path):
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None,
-                               silence_logs=logging.CRITICAL)
+                               silence_logs=logging.CRITICAL,
+                               preload=["refsync.sweeps._worker_setup"])
         try:
             client = Client(cluster, set_as_default=False)
         except BaseException:
             cluster.close()
             raise
     return cluster, client
+
+
+def _stop_local_workers(cluster) -> None:
+    """SIGTERM the local worker processes: on Ctrl-C the chunks they run are given up, and a
+    graceful close would wait for them (minutes for a long chunk)."""
+    import signal
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        pid = getattr(getattr(getattr(nanny, "process", None), "process", None), "pid", None)
+        if pid:
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except OSError:
+                pass
 
 
 @contextlib.contextmanager
@@ -460,10 +475,13 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
                 kthreads = threads or 1
             with _progress_bar(len(chunks), len(chunks) - len(todo), progress, unit) as bar:
                 for result in _execute(client, [_job(spec, c, kthreads) for c in todo], run_id):
-                    st.write_chunk(result)
-                    st.log("chunk", run=run_id, name=result["name"],
-                           worker=result["meta"].get("worker"),
-                           seconds=result["meta"].get("seconds"))
+                    # A KeyboardInterrupt inside netCDF4/xarray can leave their lock held
+                    # (the next write then hangs): the write finishes first.
+                    with interrupt.sigint_deferred(raise_after=True):
+                        st.write_chunk(result)
+                        st.log("chunk", run=run_id, name=result["name"],
+                               worker=result["meta"].get("worker"),
+                               seconds=result["meta"].get("seconds"))
                     computed += 1
                     bar.update(1)
                     if interrupt.requested():  # a library swallowed the KeyboardInterrupt
@@ -483,6 +501,11 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         return result
     except KeyboardInterrupt:
         with interrupt.sigint_deferred():
+            if cluster is not None:
+                # Stopping workers under a live scheduler makes Dask log closed comms:
+                # the run is over, and its one line says so.
+                logging.disable(logging.CRITICAL)
+                _stop_local_workers(cluster)
             done = sum(st.is_complete(c.name) for c in chunks)
             st.log("run-interrupted", run=run_id, computed=computed, complete=done)
         raise interrupt.Interrupted(

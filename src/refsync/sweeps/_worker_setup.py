@@ -1,0 +1,12 @@
+"""Preloaded by the worker processes of the local cluster a sweep starts (Dask's
+``preload``): they ignore SIGINT, so a terminal's Ctrl-C, which reaches the whole process
+group, stops only the process that runs the sweep; it closes the cluster, which stops them.
+Without this each worker dies of its own KeyboardInterrupt and its nanny restarts it while
+the cluster closes."""
+import signal
+import threading
+
+
+def dask_setup(worker):  # noqa: ARG001 - Dask's preload hook
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
