@@ -456,8 +456,10 @@ FIGURES = {
     "figure4.png": "Fig. 4 recomputed: intensity, one trajectory, four pressure traces",
     "intensity_T1_T2.png": "Curve intensity (exact projected arc length), T_1 T_2 plane",
     "intensity_T1_P.png": "Curve intensity (exact projected arc length), T_1 P plane",
-    "trajectory_T1_T2.png": "Trajectory 0 on the shown interval, T_1 T_2 plane",
-    "trajectory_T1_P.png": "Trajectory 0 on the shown interval, T_1 P plane",
+    "trajectory_T1_T2.png": "Trajectory 0 on the first 1500 s of the shown interval, T_1 T_2 "
+                            "plane, coloured by time",
+    "trajectory_T1_P.png": "Trajectory 0 on the first 1500 s of the shown interval, T_1 P "
+                           "plane, coloured by time",
     "pressure_runs.png": "Suction pressure of four runs, peaks marked",
     "estimators_T1_P.png": "The paper's sample counts against the exact estimators, T_1 P plane",
     "prevalence.png": "f(eps) with 95 % intervals",
@@ -527,7 +529,7 @@ def write_reproduction(rep: Reproduction, out, overwrite: bool = False) -> dict:
     save(F.plot_figure4(rep), "figure4.png")
     save(plot_intensity(ds["exact_arclength_T_1_T_2"], log=True), "intensity_T1_T2.png")
     save(plot_intensity(ds["exact_arclength_T_1_P"], log=True), "intensity_T1_P.png")
-    t, x = rep.trajectory
+    t, x = F.trajectory_window(*rep.trajectory)
     save(F.plot_trajectory(t, x, ("T_1", "T_2")), "trajectory_T1_T2.png")
     save(F.plot_trajectory(t, x, ("T_1", "P")), "trajectory_T1_P.png")
     save(F.plot_pressure_runs(rep), "pressure_runs.png")

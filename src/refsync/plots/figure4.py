@@ -19,69 +19,102 @@ def _plt(ax):
     return plt
 
 
+TRAJECTORY_WINDOW_S = 1500.0  # s of the shown trajectory drawn: about 5.5 periods
+
+
+def trajectory_window(times, states, window_s: float = TRAJECTORY_WINDOW_S):
+    """The first ``window_s`` seconds of a dense trajectory (times s, states)."""
+    times = np.asarray(times, dtype=float)
+    if not len(times):
+        return times, states
+    keep = times <= times[0] + window_s
+    return times[keep], np.asarray(states)[keep]
+
+
 def plot_trajectory(times, states, axes=("T_1", "T_2"), ax=None, title: str | None = None,
-                    color: str = "C0"):
-    """One trajectory projected on a plane (the modes identified).
+                    cmap: str = "plasma", colorbar: bool = True, arrows: int = 12):
+    """One trajectory projected on a plane, coloured by time, with arrows along it.
+
+    A long stretch of a noisy trajectory fills the plane with overlapping cycles, so pass a
+    window of a few periods (:func:`trajectory_window`): the colour (time since the window's
+    start, s) and the arrows show the direction of motion and the cycles.
 
     Parameters
     ----------
     times : s, shape (m,); states : shape (m, N + 1), T_1..T_N (degrees C), P (bar), e.g. from
         :func:`refsync.analysis.intensity.dense_trajectory`.
     axes : the plane, two of T_1..T_N, P.
+    arrows : number of direction arrows drawn along the curve.
     """
+    from matplotlib.collections import LineCollection
     plt = _plt(ax)
+    times = np.asarray(times, dtype=float)
+    states = np.asarray(states, dtype=float)
     N = states.shape[1] - 1
     i, j = axis_index(axes[0], N), axis_index(axes[1], N)
     if ax is None:
-        fig, ax = plt.subplots(figsize=(5.0, 4.4), constrained_layout=True)
+        fig, ax = plt.subplots(figsize=(5.4, 4.4), constrained_layout=True)
     else:
         fig = ax.figure
-    ax.plot(states[:, i], states[:, j], color=color, lw=0.3, alpha=0.6)
+    x, y = states[:, i], states[:, j]
+    if len(times) > 1:
+        pts = np.column_stack([x, y])
+        segs = np.stack([pts[:-1], pts[1:]], axis=1)
+        lc = LineCollection(segs, cmap=cmap, linewidths=0.9)
+        lc.set_array(times[:-1] - times[0])
+        ax.add_collection(lc)
+        if colorbar:
+            fig.colorbar(lc, ax=ax, label=f"time since {times[0]:.6g} s [s]")
+        # Arrows at evenly spaced times, pointing along the motion.
+        for k in np.linspace(0, len(times) - 2, arrows + 2)[1:-1].astype(int):
+            ax.annotate("", xy=(x[k + 1], y[k + 1]), xytext=(x[k], y[k]),
+                        arrowprops=dict(arrowstyle="-|>", color="k", lw=0.6,
+                                        mutation_scale=9))
+        pad_x = 0.04 * (np.ptp(x) or 1.0)
+        pad_y = 0.04 * (np.ptp(y) or 1.0)
+        ax.set_xlim(x.min() - pad_x, x.max() + pad_x)
+        ax.set_ylim(y.min() - pad_y, y.max() + pad_y)
     ax.set_xlabel(axis_label(axes[0]))
     ax.set_ylabel(axis_label(axes[1]))
     if title is None and len(times):
-        title = f"one trajectory on [{times[0]:.4g}, {times[-1]:.4g}] s"
+        title = f"one trajectory on [{times[0]:.6g}, {times[-1]:.6g}] s"
     ax.set_title(title or "", fontsize=9)
     ax.grid(alpha=0.25)
     return fig
 
 
-def _envelope(t, P, n_bins=1500):
-    """Min and max of the polyline (t, P) per time bin: the band a dense line would fill,
-    drawn at a fraction of the cost."""
-    edges = np.linspace(t[0], t[-1], n_bins + 1)
-    idx = np.clip(np.searchsorted(t, edges[:-1], side="left"), 0, len(t) - 1)
-    idx = np.unique(idx)
-    lo = np.minimum.reduceat(P, idx)
-    hi = np.maximum.reduceat(P, idx)
-    return t[idx], lo, hi
-
-
-def _pressure_panel(ax, t, P, ep, levels, r, show_legend):
-    tt, lo, hi = _envelope(t, P)
-    ax.fill_between(tt, lo, hi, step="post", color="0.85", linewidth=0, zorder=1,
-                    label="range of P(t)")
+def _pressure_panel(ax, ep, levels, r, show_legend, t_span, t_interval=None):
+    """The peaks of one run's cooling episodes against time (P(t) between them drops to the
+    cut-in pressure and would fill the panel), with the two levels and the threshold."""
     sync = ep["synchronized"].to_numpy(bool)
-    ax.scatter(ep["peak_t"][~sync], ep["peak_P"][~sync], s=2, color=ALT_COLOR, zorder=2,
+    ax.scatter(ep["peak_t"][~sync], ep["peak_P"][~sync], s=3, color=ALT_COLOR, zorder=2,
                label="alternating peak", linewidths=0)
-    ax.scatter(ep["peak_t"][sync], ep["peak_P"][sync], s=2, color=SYNC_COLOR, zorder=3,
+    ax.scatter(ep["peak_t"][sync], ep["peak_P"][sync], s=3, color=SYNC_COLOR, zorder=3,
                label="synchronized peak", linewidths=0)
-    ax.axhline(levels.sync, color=SYNC_COLOR, lw=0.6, ls="--")
-    ax.axhline(levels.single, color=ALT_COLOR, lw=0.6, ls="--")
+    ax.axhline(levels.sync, color=SYNC_COLOR, lw=0.6, ls="--",
+               label=f"orbit's peak {levels.sync:.2f} bar")
+    ax.axhline(levels.single, color=ALT_COLOR, lw=0.6, ls="--",
+               label=f"one case alone {levels.single:.2f} bar")
+    ax.axhline(levels.threshold, color="0.35", lw=0.8, ls=":",
+               label=f"threshold {levels.threshold:.2f} bar")
+    if t_interval is not None and t_interval < t_span[1]:
+        ax.axvline(t_interval, color="0.5", lw=0.7, ls="-.")
     share = 100 * sync.mean() if len(sync) else float("nan")
-    ax.set_title(f"run {r}: P(t), {share:.0f} % of peaks synchronized", fontsize=8)
-    ax.set_ylabel("$P$ [bar]")
-    ax.set_ylim(-0.3, max(levels.sync * 1.12, float(np.max(P)) * 1.05))
-    ax.set_xlim(t[0], t[-1])
+    ax.set_title(f"run {r}: pressure peaks, {share:.0f} % synchronized", fontsize=8)
+    ax.set_ylabel("peak $P$ [bar]")
+    lo = min(levels.single, float(ep["peak_P"].min()) if len(ep) else levels.single)
+    # Room below the lowest level for the legend, the same in every panel.
+    ax.set_ylim(lo - 3.0, levels.sync + 1.0)
+    ax.set_xlim(*t_span)
     if show_legend:
-        ax.legend(fontsize=7, loc="lower right", markerscale=4, framealpha=0.85)
+        ax.legend(fontsize=6.5, loc="lower left", markerscale=3, framealpha=0.9, ncol=3)
 
 
 def plot_pressure_runs(rep, axes=None):
-    """Suction pressure of (up to) four runs: left, the whole horizon (the range of P(t) in
-    grey, each cooling episode's peak marked synchronized (red) or alternating (blue), the two
-    model levels dashed); middle, P(t) itself on a window around a change of regime; right,
-    the histogram of all peaks of the ensemble."""
+    """Suction pressure of (up to) four runs: left, each cooling episode's peak over the whole
+    horizon, marked synchronized (red, above the threshold) or alternating (blue), the two
+    model levels dashed and the threshold dotted; middle, P(t) itself on a window around a
+    change of regime; right, the histogram of all peaks of the ensemble."""
     plt = _plt(None)
     runs = rep.pressure
     lv = rep.levels
@@ -93,7 +126,8 @@ def plot_pressure_runs(rep, axes=None):
         ax = fig.add_subplot(gs[r, 0], sharex=ax0)
         ax0 = ax0 or ax
         ep = ep_all[ep_all["trajectory"] == r]
-        _pressure_panel(ax, t, P, ep, lv, r, r == 0)
+        _pressure_panel(ax, ep, lv, r, r == 0, (float(t[0]), float(t[-1])),
+                        rep.config.t_intensity)
         if r == len(runs) - 1:
             ax.set_xlabel("time $t$ [s]")
         z = fig.add_subplot(gs[r, 1])
@@ -106,6 +140,7 @@ def plot_pressure_runs(rep, axes=None):
             z.scatter(epz["peak_t"][~sz], epz["peak_P"][~sz], s=9, color=ALT_COLOR, zorder=3)
             z.axhline(lv.sync, color=SYNC_COLOR, lw=0.6, ls="--")
             z.axhline(lv.single, color=ALT_COLOR, lw=0.6, ls="--")
+            z.axhline(lv.threshold, color="0.35", lw=0.8, ls=":")
             z.set_xlim(tz[0], tz[-1])
             z.set_ylim(-0.3, lv.sync * 1.12)
             z.set_title(f"run {r}: P(t) on [{tz[0]:.0f}, {tz[-1]:.0f}] s", fontsize=8)
@@ -122,12 +157,16 @@ def plot_pressure_runs(rep, axes=None):
            color=[ALT_COLOR, SYNC_COLOR], log=True)
     h.axhline(lv.sync, color=SYNC_COLOR, lw=0.6, ls="--")
     h.axhline(lv.single, color=ALT_COLOR, lw=0.6, ls="--")
+    h.axhline(lv.threshold, color="0.35", lw=0.8, ls=":")
     h.set_xlabel("number of peaks")
     h.set_ylabel("peak $P$ [bar]")
     h.set_title(f"all {len(peaks)} peaks,\n{rep.config.n} runs", fontsize=8)
-    fig.suptitle(f"suction pressure of {len(runs)} runs, eps = {rep.config.epsilon:g} °C; dashed: "
-                 f"synchronized orbit's peak {lv.sync:.2f} bar (red), one case alone "
-                 f"{lv.single:.2f} bar (blue)", fontsize=10)
+    c = rep.config
+    fig.suptitle(f"suction pressure of {len(runs)} runs on [0, {c.t_end:g}] s, eps = "
+                 f"{c.epsilon:g} °C; dashed: synchronized orbit's peak {lv.sync:.2f} bar (red), "
+                 f"one case alone {lv.single:.2f} bar (blue);\ndotted: threshold "
+                 f"{lv.threshold:.2f} bar (a peak above it counts as synchronized); dash-dot: "
+                 f"end of I = [0, {c.t_intensity:g}] s", fontsize=9)
     return fig
 
 
@@ -162,19 +201,21 @@ def plot_figure4(rep):
                    title="curve intensity, $T_1 T_2$ plane")
     plot_intensity(ds["exact_arclength_T_1_P"], ax=axs[1, 0],
                    title="curve intensity, $T_1 P$ plane")
-    t, x = rep.trajectory
-    span = f"[{t[0]:.4g}, {t[-1]:.4g}] s" if len(t) else ""
+    t, x = trajectory_window(*rep.trajectory)
+    span = f"[{t[0]:.6g}, {t[-1]:.6g}] s" if len(t) else ""
     plot_trajectory(t, x, ("T_1", "T_2"), ax=axs[0, 1], title=f"trajectory 0 on {span}")
     plot_trajectory(t, x, ("T_1", "P"), ax=axs[1, 1], title=f"trajectory 0 on {span}")
     ep_all = rep.episodes[rep.episodes["complete"]]
-    slots = [axs[0, 2], axs[1, 2], axs[0, 3], axs[1, 3]]
+    c = rep.config
+    slots = [axs[0, 2], axs[0, 3], axs[1, 2], axs[1, 3]]  # runs 0 1 / 2 3, read by rows
     for r, (tt, P) in enumerate(rep.pressure[:4]):
         ax = slots[r]
-        _pressure_panel(ax, tt, P, ep_all[ep_all["trajectory"] == r], rep.levels, r, r == 0)
+        _pressure_panel(ax, ep_all[ep_all["trajectory"] == r], rep.levels, r, r == 0,
+                        (float(tt[0]), float(tt[-1])), c.t_intensity)
         ax.set_xlabel("time $t$ [s]")
-    c = rep.config
     fig.suptitle(f"Fig. 4 recomputed: {c.preset} preset, eps = {c.epsilon:g} °C ({c.clock} "
-                 f"clock), n = {c.n}, I = [0, {c.t_intensity:g}] s, start "
-                 "(" + ", ".join(f"{v:.4g}" for v in rep.provenance["init"]) + ")"
+                 f"clock), n = {c.n} runs on [0, {c.t_end:g}] s from "
+                 "(" + ", ".join(f"{v:.4g}" for v in rep.provenance["init"]) + "); "
+                 f"intensity on I = [0, {c.t_intensity:g}] s (dash-dot: its end)"
                  + ("  [QUICK RUN]" if c.quick else ""), fontsize=11)
     return fig

@@ -5,6 +5,10 @@ import numpy as np
 
 from ..analysis.intensity import axis_label
 
+# Grey of the cells no trajectory visits: darker than a light colour of the map's high end
+# so that an empty cell inside a bright region does not read as white.
+EMPTY_COLOR = "0.62"
+
 
 def _edges(da, name):
     e = da.attrs.get(f"{name}_edges")
@@ -25,7 +29,9 @@ def colorbar_label(da) -> str:
         return "mean time per cell per trajectory [s]"
     if units in ("degC", "bar"):
         return f"mean arc length per cell per trajectory [{'°C' if units == 'degC' else 'bar'}]"
-    return "mean projected arc length per cell per trajectory\n[°C and bar as plain numbers]"
+    # A plane of a temperature and the pressure: the length sqrt(dT^2 + dP^2) counts 1 °C
+    # as long as 1 bar.
+    return "mean arc length per cell per trajectory\n[length in the plane, 1 °C ≙ 1 bar]"
 
 
 def plot_intensity(da, ax=None, log: bool = True, cmap: str = "viridis", title: str | None = None,
@@ -37,7 +43,9 @@ def plot_intensity(da, ax=None, log: bool = True, cmap: str = "viridis", title: 
     ----------
     da : a DataArray from :func:`refsync.analysis.intensity.curve_intensity` (dims x, y).
     ax : Axes to draw into (default: a new figure).
-    log : logarithmic colour scale; empty cells are left blank (light grey).
+    log : logarithmic colour scale. Cells no trajectory visits are grey (said in a legend
+        entry); with ``log``, cells below vmin get the lowest colour (the colour bar's
+        pointed end).
     cmap : matplotlib colour map.
     title : default: estimator, quantity, interval and number of trajectories.
     vmin, vmax : colour limits (default: the data's; with ``log`` vmin is at least vmax * 1e-5).
@@ -62,7 +70,7 @@ def plot_intensity(da, ax=None, log: bool = True, cmap: str = "viridis", title: 
         fig, ax = plt.subplots(figsize=(5.4, 4.4), constrained_layout=True)
     else:
         fig = ax.figure
-    ax.set_facecolor("0.9")
+    ax.set_facecolor(EMPTY_COLOR)
     pos = z[z > 0]
     top = vmax if vmax is not None else (float(pos.max()) if pos.size else 1.0)
     if log:
@@ -73,8 +81,15 @@ def plot_intensity(da, ax=None, log: bool = True, cmap: str = "viridis", title: 
         norm = Normalize(vmin=vmin if vmin is not None else 0.0, vmax=top)
         zz = np.ma.masked_equal(z, 0.0)
     mesh = ax.pcolormesh(ex, ey, zz.T, cmap=cmap, norm=norm, shading="flat", rasterized=True)
+    below = bool(log and np.any((z > 0) & (z < norm.vmin)))
     if colorbar:
-        fig.colorbar(mesh, ax=ax, label=colorbar_label(da) + (" (log scale)" if log else ""))
+        fig.colorbar(mesh, ax=ax, label=colorbar_label(da) + (" (log scale)" if log else ""),
+                     extend="min" if below else "neither")
+    if np.any(z <= 0):
+        from matplotlib.patches import Patch
+        ax.legend(handles=[Patch(facecolor=EMPTY_COLOR, edgecolor="0.3", lw=0.5,
+                                 label="no trajectory in the cell")],
+                  loc="upper right", fontsize=7, framealpha=0.9)
     for curve in overlay or []:
         x, y, style = (curve + ({},))[:3] if len(curve) == 2 else curve
         ax.plot(x, y, **({"color": "w", "lw": 0.8, "ls": "--"} | dict(style)))

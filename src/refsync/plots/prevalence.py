@@ -11,7 +11,8 @@ METRIC_LABELS = {
 
 
 def plot_prevalence(results, ax=None, label: str | None = None):
-    """f against eps (degrees C) with its confidence interval as a shaded band and error bars.
+    """f against eps (degrees C), one point per computed eps with its confidence interval as
+    an error bar (no line or band between the points: nothing was computed there).
 
     Parameters
     ----------
@@ -40,11 +41,10 @@ def plot_prevalence(results, ax=None, label: str | None = None):
     else:
         fig = ax.figure
     conf = 100 * first.get("confidence", 0.95)
-    ax.fill_between(eps, np.where(np.isfinite(lo), lo, f), np.where(np.isfinite(hi), hi, f),
-                    alpha=0.25, color="C0", linewidth=0, label=f"{conf:.0f} % CI across trajectories")
     yerr = np.vstack([f - np.where(np.isfinite(lo), lo, f), np.where(np.isfinite(hi), hi, f) - f])
-    ax.errorbar(eps, f, yerr=yerr, fmt="o-", color="C0", capsize=3, ms=4,
-                label=label or f"{first.get('clock', '')} clock")
+    ax.errorbar(eps, f, yerr=yerr, fmt="o", color="C0", capsize=3, ms=4,
+                label=(label or f"{first.get('clock', '')} clock") +
+                f", {conf:.0f} % CI across trajectories")
     ax.set_xlabel(r"noise half-width $\varepsilon$ [°C]")
     ax.set_ylabel(METRIC_LABELS.get(metric, metric))
     top = max(1.05, float(np.nanmax(hi)) + 0.05) if np.isfinite(hi).any() else 1.05
@@ -53,9 +53,9 @@ def plot_prevalence(results, ax=None, label: str | None = None):
     ax.legend(fontsize=8, loc="best")
     burn = first.get("burn_in", 0.0) or 0.0
     window = f"[{burn:g}, {first['t_end']:g}] s"
-    ax.set_title(f"{first.get('preset', '')}: prevalence of synchronization ({metric})\n"
-                 f"n = {first['n']} trajectories on {window}, seed {first.get('seed', '')}",
-                 fontsize=9)
+    ax.set_title(f"prevalence of synchronization ({metric}), computed by refsync\n"
+                 f"preset {first.get('preset', '')}, n = {first['n']} trajectories on {window}, "
+                 f"seed {first.get('seed', '')}", fontsize=9)
     return fig
 
 
