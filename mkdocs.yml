@@ -2,6 +2,8 @@ site_name: refsync
 site_description: Stochastic analysis of synchronization in supermarket refrigeration systems
 repo_name: refsync
 docs_dir: docs
+exclude_docs: |
+  griffe_refsync.py
 site_dir: site
 strict: true
 
@@ -44,6 +46,8 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
+            extensions:
+              - docs/griffe_refsync.py:ShortNumpyEntries
             show_source: false
             show_root_heading: true
             show_signature_annotations: true

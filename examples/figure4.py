@@ -12,7 +12,7 @@
 # # The paper's Fig. 4, step by step
 #
 # Fig. 4 of Leth et al. shows, for the `paper` preset with switching noise eps = 0.1 °C:
-# the curve intensity of an ensemble in the $T_1 T_2$ and $T_1 P$ planes, one trajectory,
+# the curve intensity of an ensemble in the T_1 T_2 and T_1 P planes, one trajectory,
 # and the suction pressure of four runs. `refsync reproduce` computes it at the paper's
 # setting (n = 10 runs, I = [0, 1e6] s); here each step is done by hand on a smaller
 # ensemble (4 runs, I = [0, 1e5] s) so that the notebook runs in seconds. The pictures are
