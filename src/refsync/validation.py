@@ -109,6 +109,18 @@ def float_list(text, source: str, length: int | None = None) -> list[float]:
 
 
 def choice(value, source: str, options: Sequence[str]) -> str:
+    """One of ``options``; the error suggests the closest option ("did you mean paper?")."""
     if value not in options:
-        fail(source, value, "one of " + ", ".join(options), "unknown")
+        allowed = "one of " + ", ".join(options)
+        hint = suggestion(value, options)
+        fail(source, value, allowed + (f" (did you mean {hint}?)" if hint else ""), "unknown")
     return value
+
+
+def suggestion(value, options: Sequence[str]) -> str | None:
+    """The option closest to a mistyped ``value`` (difflib), or None."""
+    import difflib
+    if not isinstance(value, str):
+        return None
+    close = difflib.get_close_matches(value, [str(o) for o in options], n=1, cutoff=0.6)
+    return close[0] if close else None

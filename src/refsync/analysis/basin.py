@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import sys
+
 import numpy as np
 
 from .. import validation as v
@@ -67,13 +69,15 @@ class BasinResult:
 
 
 def basin(plant: Plant, pressure: float, grid: int = 21, horizon: float = 1e5, tol: float = 1e-3,
-          threads: int | None = None) -> BasinResult:
+          threads: int | None = None, progress: bool = False) -> BasinResult:
     """Which initial (T_1, T_2) at pressure ``pressure`` (bar) synchronize within ``horizon`` (s).
 
     Parameters
     ----------
     grid : number of grid points per axis (>= 2), spanning each band [T_l, T_u].
     tol : s, largest opening lag that counts as synchronized.
+    threads : kernel threads (default all cores).
+    progress : progress bars on stderr (the simulation, then the analysis of each start).
     """
     import xarray as xr
     plant = plant.validated()
@@ -94,11 +98,13 @@ def basin(plant: Plant, pressure: float, grid: int = 21, horizon: float = 1e5, t
     for i in range(2, N):
         init[:, i] = np.clip(G1.ravel(), plant.cases[i].T_l, plant.cases[i].T_u)
     init[:, N] = pressure
-    run = simulate(plant, horizon, init, n=grid * grid, threads=threads, progress=False)
+    run = simulate(plant, horizon, init, n=grid * grid, threads=threads, progress=progress)
     synced = np.zeros(grid * grid, dtype=bool)
     periods = np.full(grid * grid, np.nan)
     lag = np.full(grid * grid, np.nan)
-    for r, ev in run.events.groupby("trajectory"):
+    from tqdm import tqdm
+    for r, ev in tqdm(run.events.groupby("trajectory"), total=grid * grid, desc="basin",
+                      unit="start", file=sys.stderr, disable=not progress, leave=False):
         synced[r], periods[r], lag[r] = sync_periods(ev, N, tol)
     shape = (grid, grid)
     data = xr.Dataset(
@@ -108,5 +114,5 @@ def basin(plant: Plant, pressure: float, grid: int = 21, horizon: float = 1e5, t
         coords={"T_1": ("T_1", T1, {"units": "degC"}), "T_2": ("T_2", T2, {"units": "degC"})})
     prov = {"preset": plant.name, "n_cases": N, "pressure": pressure, "grid": grid,
             "horizon_s": horizon, "tol_s": tol}
-    data.attrs.update({k: str(x) for k, x in prov.items()})
+    data.attrs.update(prov)  # numbers stay numbers in basin.nc
     return BasinResult(data=data, provenance=prov)

@@ -82,8 +82,9 @@ class OrbitResult:
                 f"  cut-out state     ({cs})  [T_1..T_N degC, P bar]\n"
                 f"  cut-in state      ({ci})\n"
                 f"  peak pressure     {self.peak_pressure:.6f} bar\n"
-                f"  jumps per period  {self.jumps_per_period} ({self.transitions_per_period} "
-                "switching instants)\n"
+                f"  switchings        {self.transitions_per_period} instants per period: a "
+                f"(T_p, {self.transitions_per_period})-periodic orbit in the paper's terms "
+                f"({self.jumps_per_period} valve jumps, one per case and instant)\n"
                 f"  multiplier        {self.multiplier:.6g} (offset {self.offset_multiplier:.6g}, "
                 f"pressure {self.pressure_multiplier:.3g}, +- {self.multiplier_error:.1g})\n"
                 f"  stable            {'yes' if self.stable else 'no'}")

@@ -6,7 +6,7 @@ import click
 from .. import validation as v
 from ..analysis.basin import basin
 from ..results.io import atomic_path, check_overwrite, ensure_dir
-from .common import echo_json, horizon, plant_options
+from .common import echo_json, horizon, plant_options, progress_wanted
 
 
 @click.command("basin")
@@ -35,7 +35,8 @@ def command(plant, pressure, grid, horizon_, tol, threads, out, overwrite, as_js
     png, nc = Path(out) / "basin.png", Path(out) / "basin.nc"
     for p in (png, nc):
         check_overwrite(p, overwrite)
-    res = basin(plant, pressure, grid=grid, horizon=horizon_, tol=tol, threads=threads)
+    res = basin(plant, pressure, grid=grid, horizon=horizon_, tol=tol, threads=threads,
+                progress=progress_wanted())
     from ..plots.basin import plot_basin
     from ..plots.io import save_figure
     save_figure(plot_basin(res), png)

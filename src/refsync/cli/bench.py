@@ -11,10 +11,12 @@ from .common import check_noise, echo_json, horizon, noise_options, plant_option
 @noise_options
 @click.option("--n", "n", default="100", metavar="N", help="Number of trajectories.")
 @click.option("--t-end", default="1e6", metavar="S", help="Horizon, s.")
-@click.option("--threads", default="1", metavar="K", help="Kernel threads.")
-@click.option("--seed", default="0", metavar="INT", help="Seed.")
+@click.option("--threads", default="1", metavar="K",
+              help="Kernel threads: 1 measures the single-thread rate (the other commands "
+                   "use all cores by default).")
+@click.option("--seed", default="1", metavar="INT", help="Seed of the random streams.")
 @click.option("--record/--no-record", default=False,
-              help="Record the event table too (default: count events only).")
+              help="Record the event table too (else count events only).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def command(plant, noise, n, t_end, threads, seed, record, as_json):
     """Time the kernel on n trajectories over [0, t_end]: events, seconds (compile

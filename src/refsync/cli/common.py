@@ -17,12 +17,12 @@ from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
 def plant_options(f):
     """--preset, --config, --cases."""
     @click.option("--preset", "preset_name", default=None, metavar="NAME",
-                  help=f"Parameter set: {', '.join(sorted(PRESETS))} (default paper).")
+                  help=f"Parameter set: {', '.join(sorted(PRESETS))}  [default: paper]")
     @click.option("--config", "config_path", default=None, metavar="FILE.toml",
                   help="Parameter set from a TOML file (see docs/config.md).")
     @click.option("--cases", "n_cases", default=None, metavar="N",
                   help="Number of display cases (copies of the first case; manifold sized "
-                       "with the plant).")
+                       "with the plant)  [default: the parameter set's]")
     @functools.wraps(f)
     def wrapper(*args, preset_name, config_path, n_cases, **kwargs):
         kwargs["plant"] = make_plant(preset_name, config_path, n_cases)
@@ -50,9 +50,9 @@ def noise_options(f):
     """--epsilon, --clock, --method, --dt."""
     @click.option("--epsilon", default="0", metavar="EPS",
                   help="Half-width of the thickened switching surfaces, degrees C; one value, "
-                       "or one per case separated by commas (default 0: deterministic).")
+                       "or one per case separated by commas (0: deterministic).")
     @click.option("--clock", default="distance", metavar="NAME",
-                  help=f"What the hazard is integrated against: {', '.join(CLOCKS)} (default distance).")
+                  help=f"What the hazard is integrated against: {', '.join(CLOCKS)}.")
     @click.option("--method", default="exact", metavar="NAME",
                   help=f"{', '.join(METHODS)}: event-driven exact simulation, or the paper's "
                        "sampled implementation (needs --dt).")

@@ -32,6 +32,16 @@ class LazyGroup(click.Group):
     def list_commands(self, ctx):
         return [name for name, module in COMMANDS if _module_exists(module)]
 
+    def resolve_command(self, ctx, args):
+        name = args[0] if args else None
+        if name and not name.startswith("-") and self.get_command(ctx, name) is None:
+            from ..validation import suggestion
+            hint = suggestion(name, self.list_commands(ctx))
+            raise click.UsageError(
+                f"no such command {name!r}" + (f"; did you mean {hint!r}?" if hint else "")
+                + f" (commands: {', '.join(self.list_commands(ctx))})", ctx)
+        return super().resolve_command(ctx, args)
+
     def get_command(self, ctx, name):
         for cmd_name, module in COMMANDS:
             if cmd_name == name and _module_exists(module):
@@ -43,7 +53,10 @@ def _module_exists(module: str) -> bool:
     return importlib.util.find_spec(f"refsync.cli.{module}") is not None
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+# show_default: every command's --help shows each option's default (inherited by the
+# commands' contexts).
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"],
+                                              "show_default": True})
 @click.option("--debug", is_flag=True, help="Show tracebacks on errors.")
 @click.version_option(package_name="refsync")
 @click.pass_context
@@ -68,7 +81,8 @@ def main(argv=None) -> int:
         _fail(f"{exc.format_message()}", 2, debug)
     except click.exceptions.UsageError as exc:
         msg = exc.format_message().replace("\n", " ")
-        if exc.ctx is not None and exc.ctx.command is not None and exc.ctx.info_name:
+        # Name the subcommand whose usage was wrong ("sweep: ..."), not the group itself.
+        if exc.ctx is not None and exc.ctx.parent is not None and exc.ctx.info_name:
             msg = f"{exc.ctx.info_name}: {msg}"
         _fail(msg, 2, debug)
     except click.exceptions.ClickException as exc:

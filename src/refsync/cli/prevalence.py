@@ -1,4 +1,5 @@
 """refsync prevalence: the share of synchronized pressure peaks f(eps) with its 95 % interval."""
+import sys
 from pathlib import Path
 
 import click
@@ -8,7 +9,7 @@ from ..analysis.prevalence import CI_METHODS, prevalence_curve, validate_epsilon
 from ..analysis.sync import METRICS
 from ..noise.thickening import CLOCKS, METHODS
 from ..results.io import check_overwrite
-from .common import echo_json, horizon, make_noise, plant_options
+from .common import echo_json, horizon, make_noise, plant_options, progress_wanted
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -41,7 +42,9 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 @click.option("--plot", "plot_path", default=None, metavar="FILE.png",
               help="Draw f against eps with its band (.png, .pdf or .svg).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing --plot file.")
-@click.option("--json", "as_json", is_flag=True, help="Print a JSON list, one object per eps.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print a JSON list, one object per eps (the peak levels, the same at every "
+                   "eps, in the first object only).")
 def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, metric, ci_method,
             threads, plot_path, overwrite, as_json):
     """Estimate the prevalence of synchronization f(eps): the share of cooling episodes whose
@@ -65,15 +68,24 @@ def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, me
         validate_init(plant, [init], source="--init")
     if plot_path is not None:
         plot_path = _check_plot_path(plot_path, overwrite)
-    results = prevalence_curve(plant, eps, clock=clock, n=n, t_end=t_end, seed=seed, init=init,
-                               burn_in=burn_in, metric=metric, threads=threads, method=method,
-                               dt=dt, ci_method=ci_method, source="--epsilon")
+    from tqdm import tqdm
+    with tqdm(total=len(eps), desc="prevalence", unit="eps", file=sys.stderr,
+              disable=not progress_wanted(), leave=False) as bar:
+        results = prevalence_curve(plant, eps, clock=clock, n=n, t_end=t_end, seed=seed,
+                                   init=init, burn_in=burn_in, metric=metric, threads=threads,
+                                   method=method, dt=dt, ci_method=ci_method,
+                                   source="--epsilon", progress=lambda r: bar.update(1))
     if plot_path is not None:
         from ..plots.io import save_figure
         from ..plots.prevalence import plot_prevalence
         save_figure(plot_prevalence(results), plot_path)
     if as_json:
-        echo_json([r.to_dict() for r in results])
+        rows = [r.to_dict() for r in results]
+        # The peak levels belong to the plant, not to eps: given once, in the first object.
+        for row in rows[1:]:
+            if row.get("levels") == rows[0].get("levels"):
+                row.pop("levels", None)
+        echo_json(rows)
         return
     _table(results, plot_path)
 

@@ -18,7 +18,7 @@ from .common import check_noise, echo_json, horizon, noise_options, plant_option
 @click.option("--valves", default=None, metavar="D1,..,DN",
               help="Initial valves, 0 or 1 each (default all closed).")
 @click.option("--n", "n", default="1", metavar="N", help="Number of trajectories.")
-@click.option("--seed", default="0", metavar="INT", help="Seed of the random streams.")
+@click.option("--seed", default="1", metavar="INT", help="Seed of the random streams.")
 @click.option("--threads", default=None, metavar="K", help="Kernel threads (default all cores).")
 @click.option("--sample-dt", default=None, metavar="S",
               help="Also record the state every S seconds (written as samples.nc).")

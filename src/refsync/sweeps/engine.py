@@ -396,7 +396,7 @@ def _progress_bar(total: int, done: int, enabled: bool, unit: str):
     """tqdm bar on stderr; chunks already in the store count as done but not in the rate (ETA)."""
     from tqdm import tqdm
     return tqdm(total=total, initial=done, disable=not enabled, unit=unit, desc="sweep",
-                file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+                file=sys.stderr, dynamic_ncols=True, smoothing=0.1, leave=False)
 
 
 def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = None,
