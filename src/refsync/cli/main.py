@@ -24,6 +24,18 @@ COMMANDS = [
     ("sweep", "sweep"),
     ("sweep-plot", "sweep_plot"),
 ]
+# One line each for `refsync --help` (click would cut a docstring at its first period,
+# "Regenerate the paper's Fig.").
+SHORT_HELP = {
+    "orbit": "Synchronized orbit: period, cut-out state, stability.",
+    "basin": "Which initial temperatures synchronize, and how fast.",
+    "simulate": "Simulate trajectories, with or without switching noise.",
+    "bench": "Kernel speed in events per second, compile time apart.",
+    "prevalence": "The share of synchronized pressure peaks f(eps), with CIs.",
+    "reproduce": "The paper's Fig. 4 and f(eps), with a report of each claim.",
+    "sweep": "f(eps) over a grid, on a Dask cluster, into a resumable store.",
+    "sweep-plot": "Plot f against eps from a sweep's store.",
+}
 
 
 class LazyGroup(click.Group):
@@ -45,7 +57,10 @@ class LazyGroup(click.Group):
     def get_command(self, ctx, name):
         for cmd_name, module in COMMANDS:
             if cmd_name == name and _module_exists(module):
-                return importlib.import_module(f"refsync.cli.{module}").command
+                cmd = importlib.import_module(f"refsync.cli.{module}").command
+                if cmd.short_help is None and name in SHORT_HELP:
+                    cmd.short_help = SHORT_HELP[name]
+                return cmd
         return None
 
 
