@@ -65,3 +65,20 @@ def test_sigint_before_the_cluster_is_up_is_honoured(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert len(err.splitlines()) == 1 and ABORTED.match(err.strip()), err
+
+
+def test_sigint_is_honoured_even_when_inherited_ignored():
+    """A shell starts background jobs with SIGINT ignored; refsync.interrupt.install (what the
+    command calls first) makes it raise KeyboardInterrupt all the same, and records it."""
+    code = ("import os, signal, time\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "from refsync import interrupt\n"
+            "interrupt.install()\n"
+            "try:\n"
+            "    os.kill(os.getpid(), signal.SIGINT)\n"
+            "    time.sleep(5)\n"
+            "    print('ignored')\n"
+            "except KeyboardInterrupt:\n"
+            "    print('interrupted', interrupt.requested())\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.stdout.strip() == "interrupted True", p.stdout + p.stderr
