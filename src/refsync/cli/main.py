@@ -10,6 +10,7 @@ import sys
 
 import click
 
+from .. import interrupt
 from ..errors import InputError, RefsyncError
 
 # Each command lives in its own module refsync.cli.<module> as a click command named ``command``.
@@ -26,6 +27,18 @@ COMMANDS = [
     ("check-config", "check_config"),
     ("design", "design"),
 ]
+# One line each for `refsync --help` (click would cut a docstring at its first period,
+# "Regenerate the paper's Fig.").
+SHORT_HELP = {
+    "orbit": "Synchronized orbit: period, cut-out state, stability.",
+    "basin": "Which initial temperatures synchronize, and how fast.",
+    "simulate": "Simulate trajectories, with or without switching noise.",
+    "bench": "Kernel speed in events per second, compile time apart.",
+    "prevalence": "The share of synchronized pressure peaks f(eps), with CIs.",
+    "reproduce": "The paper's Fig. 4 and f(eps), with a report of each claim.",
+    "sweep": "f(eps) over a grid, on a Dask cluster, into a resumable store.",
+    "sweep-plot": "Plot f against eps from a sweep's store.",
+}
 
 
 class LazyGroup(click.Group):
@@ -34,10 +47,23 @@ class LazyGroup(click.Group):
     def list_commands(self, ctx):
         return [name for name, module in COMMANDS if _module_exists(module)]
 
+    def resolve_command(self, ctx, args):
+        name = args[0] if args else None
+        if name and not name.startswith("-") and self.get_command(ctx, name) is None:
+            from ..validation import suggestion
+            hint = suggestion(name, self.list_commands(ctx))
+            raise click.UsageError(
+                f"no such command {name!r}" + (f"; did you mean {hint!r}?" if hint else "")
+                + f" (commands: {', '.join(self.list_commands(ctx))})", ctx)
+        return super().resolve_command(ctx, args)
+
     def get_command(self, ctx, name):
         for cmd_name, module in COMMANDS:
             if cmd_name == name and _module_exists(module):
-                return importlib.import_module(f"refsync.cli.{module}").command
+                cmd = importlib.import_module(f"refsync.cli.{module}").command
+                if cmd.short_help is None and name in SHORT_HELP:
+                    cmd.short_help = SHORT_HELP[name]
+                return cmd
         return None
 
 
@@ -45,7 +71,10 @@ def _module_exists(module: str) -> bool:
     return importlib.util.find_spec(f"refsync.cli.{module}") is not None
 
 
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+# show_default: every command's --help shows each option's default (inherited by the
+# commands' contexts).
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"],
+                                              "show_default": True})
 @click.option("--debug", is_flag=True, help="Show tracebacks on errors.")
 @click.version_option(package_name="refsync")
 @click.pass_context
@@ -58,16 +87,20 @@ def cli(ctx, debug):
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
+    interrupt.install()
     try:
-        cli.main(args=argv, prog_name="refsync", standalone_mode=False)
+        # make_context + invoke rather than cli.main, which turns KeyboardInterrupt into a
+        # bare Abort (losing the message of an interrupted sweep) and prints a blank line.
+        with cli.make_context("refsync", argv) as ctx:
+            cli.invoke(ctx)
     except click.exceptions.Abort:
-        click.echo("refsync: aborted", err=True)
-        sys.exit(130)
+        _aborted("aborted")
     except click.exceptions.NoSuchOption as exc:
         _fail(f"{exc.format_message()}", 2, debug)
     except click.exceptions.UsageError as exc:
         msg = exc.format_message().replace("\n", " ")
-        if exc.ctx is not None and exc.ctx.command is not None and exc.ctx.info_name:
+        # Name the subcommand whose usage was wrong ("sweep: ..."), not the group itself.
+        if exc.ctx is not None and exc.ctx.parent is not None and exc.ctx.info_name:
             msg = f"{exc.ctx.info_name}: {msg}"
         _fail(msg, 2, debug)
     except click.exceptions.ClickException as exc:
@@ -78,15 +111,24 @@ def main(argv=None) -> int:
         _fail(str(exc), 2, debug)
     except RefsyncError as exc:
         _fail(str(exc), 1, debug)
+    except interrupt.Interrupted as exc:
+        _aborted(str(exc))
     except KeyboardInterrupt:
-        click.echo("refsync: interrupted", err=True)
-        sys.exit(130)
+        _aborted("aborted")
     except BrokenPipeError:
         sys.exit(1)
     except Exception as exc:  # a bug: still one line unless --debug
         _fail(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
               1, debug)
     return 0
+
+
+def _aborted(message: str):
+    """Ctrl-C: one line, exit 130 (128 + SIGINT, as a shell reports it)."""
+    # On a terminal the line starts after the echoed ^C and any progress bar.
+    lead = "\n" if sys.stderr.isatty() else ""
+    click.echo(f"{lead}refsync: {message}", err=True)
+    sys.exit(130)
 
 
 def _fail(message: str, code: int, debug: bool):
