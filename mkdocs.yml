@@ -70,6 +70,10 @@ nav:
       - The model: model.md
       - Switching noise: noise.md
       - Reproducing Fig. 4: reproduction.md
+      - Plant files: config.md
+      - Measuring synchronization: synchronization.md
+      - The compressor rack and its costs: compressor.md
+      - "Designing de-synchronization: refsync design": design.md
       - Sweeps: sweeps.md
       - Performance: performance.md
       - Errors: errors.md

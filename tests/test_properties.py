@@ -9,8 +9,9 @@ Over random parameter sets, plant sizes, initial states, eps, clocks and seeds:
 * the recorded events replay, through an independent matrix-exponential flow, to the
   recorded samples.
 
-CI runs the ``ci`` profile (a small example budget); ``HYPOTHESIS_PROFILE=thorough pytest
-tests/test_properties.py`` runs many more examples by hand.
+CI runs the ``ci`` profile (a small example budget, derandomized so that every CI run checks
+the same examples); ``HYPOTHESIS_PROFILE=thorough pytest tests/test_properties.py`` runs many
+more, random, examples by hand.
 """
 import os
 
@@ -22,7 +23,7 @@ from scipy.linalg import expm
 import refsync
 from refsync import CaseParameters, NoiseSpec, Plant
 
-settings.register_profile("ci", max_examples=25, deadline=None,
+settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("thorough", max_examples=500, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])

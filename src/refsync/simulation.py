@@ -163,10 +163,6 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     progress : show a progress bar (default: when stderr is a terminal).
     stages : plants with a compressor rack only: stages running at t0, one value or one per
         trajectory (default ``plant.compressor.start_stages``).
-
-    With a rack the event table gains the column ``stages`` (stages running after each
-    event) and stage changes are rows with ``case = 0`` (``valve`` 1: a start, 0: a stop);
-    the result's ``final_stages`` holds the stages running at t_end.
     layout : ``wide`` (``T_1 .. T_N`` at every event), ``narrow`` (the switching case's ``T``
         and ``P`` only; memory O(events)) or ``auto`` (wide up to 16 cases); see
         :mod:`refsync.results.events`.
@@ -174,6 +170,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     Returns
     -------
     SimulationResult
+        With a rack the event table gains the column ``stages`` (stages running after each
+        event) and stage changes are rows with ``case = 0`` (``valve`` 1: a start, 0: a
+        stop); the result's ``final_stages`` holds the stages running at t_end.
     """
     plant = plant.validated()
     noise = (noise or NoiseSpec()).validated(plant)
