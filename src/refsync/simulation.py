@@ -144,7 +144,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
              n: int = 1, seed: int = 0, threads: int | None = None, sample_dt: float | None = None,
              t0: float = 0.0, record_events: bool = True, record_states: bool = True,
              progress: bool | None = None, seed_offset: int = 0,
-             stages=None, layout: str = "wide") -> SimulationResult:
+             stages=None, layout: str = "wide", summaries=None) -> SimulationResult:
     """Simulate ``n`` trajectories of the plant on [t0, t_end] seconds.
 
     Parameters
@@ -170,6 +170,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     layout : ``wide`` (``T_1 .. T_N`` at every event), ``narrow`` (the switching case's ``T``
         and ``P`` only; memory O(events)) or ``auto`` (wide up to 16 cases); see
         :mod:`refsync.results.events`.
+    summaries : a :class:`refsync.summaries.SummarySpec`: fold the events into fixed-size
+        per-trajectory summaries as they come (the result's ``summaries``) and build no event
+        table (``events`` is then empty); ``record_events`` and ``record_states`` are ignored.
 
     Returns
     -------
@@ -190,6 +193,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     from .results import events as EV
     layout = EV.resolve_layout(layout, plant.n_cases,
                                rack=getattr(plant, "compressor", None) is not None)
+    if summaries is not None:  # the kernel records into its buffers; nothing is kept
+        record_events, record_states, layout = True, bool(summaries.states), "wide"
     narrow = record_events and record_states and layout == "narrow"
     if narrow:  # the kernel records no states; add_switching_state computes T and P after
         record_states = False
@@ -246,6 +251,11 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     samples_x = np.zeros((n, n_samples, N + 1)) if sdt > 0 else None
     samples_v = np.zeros((n, n_samples, N), dtype=np.int8) if sdt > 0 else None
     sample_written = np.zeros(n, dtype=np.int64)
+    stream = None
+    if summaries is not None:
+        from .summaries import StreamingSummaries
+        stream = StreamingSummaries(summaries, n, N, init_x, init_v, t0, t_end, ev_cap,
+                                    record_states)
 
     chunks = []
     if progress is None:
@@ -272,7 +282,10 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
                                clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count,
                                sm_x, sm_v, sm_count)
             kernel_seconds += time.perf_counter() - started
-            if record_events and ev_count.any():
+            if stream is not None:
+                stream.consume(ev_real, ev_int, ev_count)
+                ev_count[:] = 0
+            elif record_events and ev_count.any():
                 rows = np.nonzero(ev_count)[0]
                 for r in rows:
                     cnt = ev_count[r]
@@ -327,7 +340,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
                             n_jumps=counts[:, LY.CNT_J].copy(), provenance=provenance,
                             kernel_seconds=kernel_seconds,
                             final_stages=counts[:, LY.CNT_STAGES].copy() if has_rack else None,
-                            init_stages=start_stages.copy() if has_rack else None)
+                            init_stages=start_stages.copy() if has_rack else None,
+                            summaries=stream.finish() if stream is not None else None)
 
 
 def json_attr(x):

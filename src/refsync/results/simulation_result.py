@@ -34,6 +34,8 @@ class SimulationResult:
     kernel_seconds : wall time spent in the compiled kernel (compile excluded).
     final_stages, init_stages : with a compressor rack, the stages running at t_end and at t0
         per trajectory (shape (n,)); None without a rack.
+    summaries : :class:`refsync.summaries.TrajectorySummaries` of a run with
+        ``simulate(..., summaries=SummarySpec(...))``, else None.
     """
 
     events: pd.DataFrame
@@ -47,6 +49,7 @@ class SimulationResult:
     kernel_seconds: float = 0.0
     final_stages: np.ndarray | None = None
     init_stages: np.ndarray | None = None
+    summaries: object = None
 
     @property
     def n_trajectories(self) -> int:
