@@ -29,8 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels import summaries as KS
-
 # The metrics of refsync.analysis.sync that the streaming summaries give exactly.
 SUMMARY_METRICS = ("peak", "overlap", "chi", "coincidence", "peak_mean", "peak_max")
 
@@ -138,6 +136,8 @@ class StreamingSummaries:
 
     def __init__(self, spec: SummarySpec, n: int, N: int, init_x, init_valves, t0: float,
                  t_end: float, ev_cap: int, states: bool):
+        from .kernels import summaries as KS
+        self.KS = KS
         self.spec, self.t_end = spec, float(t_end)
         self.lo = max(float(t0), float(spec.burn_in))
         self.use_p = bool(states)
@@ -168,6 +168,7 @@ class StreamingSummaries:
         self._runs = []
 
     def consume(self, ev_real, ev_int, ev_count) -> None:
+        KS = self.KS
         KS.reduce_events(ev_real, ev_int, ev_count, self.use_p, self.lo, self.t_end,
                          self.levels, self.classify, self.acc_f, self.acc_i, self.valve,
                          self.last_switch, self.open_time, self.count_time, self.run_len,
@@ -181,6 +182,7 @@ class StreamingSummaries:
             new[:] = 0
 
     def finish(self) -> TrajectorySummaries:
+        KS = self.KS
         KS.finish_window(self.lo, self.t_end, self.acc_f, self.acc_i, self.valve,
                          self.last_switch, self.open_time, self.count_time)
         cat = lambda i, dt: (np.concatenate([p[i] for p in self._runs]) if self._runs  # noqa

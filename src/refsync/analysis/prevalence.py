@@ -56,6 +56,7 @@ from ..errors import SimulationError
 from ..model.parameters import Plant
 from ..noise.thickening import CLOCKS, METHODS, NoiseSpec
 from ..results.io import json_ready
+from ..summaries import SUMMARY_METRICS, SummarySpec
 from .sync import (METRIC_UNITS, METRIC_UPPER, METRICS, ORBIT_FREE_METRICS, ORBIT_METRICS,
                    DwellTimes, _counted, dwell_times, orbit_pair_open_share, orbit_start,
                    spread_start, sync_measure)
@@ -67,6 +68,10 @@ EVENT_VALUES = 1 << 26  # values (8 bytes) the event tables of one batch may hol
 # Metrics computed from the switching times alone: their runs record no states (for N = 1000
 # cases the states at every switching cost far more memory and time than the run).
 STATE_FREE_METRICS = ("chi", "coincidence", "phase")
+# The metrics of refsync.summaries.SUMMARY_METRICS run with streaming summaries (no event
+# table; the same numbers, tests/test_summaries.py); False: every metric takes the table path.
+STREAMING = True
+STREAMING_BATCH = 4096  # trajectories at once on the streaming path (fixed memory each)
 
 
 @dataclass
@@ -354,13 +359,25 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
     values, dwell_parts, kernel, n_peaks = [], [], 0.0, 0
     states = metric not in STATE_FREE_METRICS
     batch = _batch_size(plant, t_end, states)
+    streaming = STREAMING and metric in SUMMARY_METRICS
+    if streaming:  # no event tables: the batch only bounds the kernel's buffers
+        batch = min(n, STREAMING_BATCH)
     for lo in range(0, n, batch):
         m = min(batch, n - lo)
         run = simulate(plant, t_end, init if np.ndim(init) == 1 or np.shape(init)[0] == 1
                        else np.asarray(init)[lo:lo + m], valves=valves, noise=noise, n=m, seed=seed,
                        threads=threads, seed_offset=seed_offset + lo, progress=False,
-                       record_states=states)
+                       record_states=states,
+                       summaries=SummarySpec(burn_in, levels if states else None, states)
+                       if streaming else None)
         kernel += run.kernel_seconds
+        if streaming:
+            sm = run.summaries
+            values.append(sm.metric(metric, overlap_reference))
+            n_peaks += int(sm.n_counted.sum())
+            dwell_parts.append(sm.dwell_times(t_end, burn_in) if levels is not None and states
+                               else _no_dwell(t_end, burn_in))
+            continue
         vals, episodes = sync_measure(run, metric, t_end, levels=levels,
                                       overlap_reference=overlap_reference, burn_in=burn_in)
         values.append(vals)

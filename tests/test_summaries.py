@@ -1,0 +1,153 @@
+"""Streaming summaries (refsync.summaries) give the event-table path's numbers.
+
+Each run is simulated twice with the same seed: once recording the event table (the measures
+of refsync.analysis.sync computed from it) and once with ``summaries=SummarySpec(...)``
+(reduced in the kernel's flush loop, no table). Exact quantities must agree to 1e-12
+(relative or absolute; only the order of floating-point sums differs)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import refsync
+from refsync.analysis import prevalence as PV
+from refsync.analysis import sync as S
+from refsync.analysis.prevalence import default_start, estimate_prevalence, reference_context
+from refsync.noise.thickening import NoiseSpec
+from refsync.simulation import simulate
+from refsync.summaries import SUMMARY_METRICS, SummarySpec
+
+PLANTS = Path(__file__).resolve().parents[1] / "docs" / "plants"
+TOL = dict(rtol=1e-12, atol=1e-12)
+
+
+class MidLevels:
+    """Peak levels for a plant without a synchronized orbit: the classification only needs
+    ``sync``, ``single`` and ``is_synchronized`` (as refsync.analysis.levels.PeakLevels)."""
+
+    def __init__(self, sync, single):
+        self.sync, self.single = sync, single
+
+    def is_synchronized(self, peak):
+        peak = np.asarray(peak, dtype=float)
+        return np.abs(peak - self.sync) < np.abs(peak - self.single)
+
+
+def _both(plant, t_end, init, *, eps, burn_in, levels, n=4, valves=None, seed=5, states=True,
+          noise=None):
+    noise = noise or NoiseSpec(eps)
+    kw = dict(noise=noise, n=n, seed=seed, progress=False, valves=valves)
+    table = simulate(plant, t_end, init, record_states=True, **kw)
+    streamed = simulate(plant, t_end, init,
+                        summaries=SummarySpec(burn_in, levels if states else None, states), **kw)
+    assert len(streamed.events) == 0
+    np.testing.assert_array_equal(table.n_jumps, streamed.n_jumps)
+    return table, streamed.summaries
+
+
+def _check(table, sm, t_end, burn_in, levels, states=True):
+    N, n = table.n_cases, table.n_trajectories
+    occ = S.valve_occupancy(table.events, N, t_end, burn_in=burn_in, n_trajectories=n,
+                            init_valves=table.init_valves)
+    mine = sm.occupancy()
+    np.testing.assert_allclose(mine.duty, occ.duty, **TOL)
+    np.testing.assert_allclose(mine.open_share, occ.open_share, **TOL)
+    np.testing.assert_allclose(mine.chi(), occ.chi(), **TOL)
+    np.testing.assert_allclose(mine.coincidence(), occ.coincidence(), **TOL)
+    np.testing.assert_allclose(sm.pair_open_share(),
+                               S.pair_open_share(table.events, N, t_end, burn_in=burn_in,
+                                                 n_trajectories=n,
+                                                 init_valves=table.init_valves), **TOL)
+    events = table.events if states else table.events.assign(P=table.events["t"])
+    episodes = S.cooling_episodes(events, N, n_trajectories=n, init_valves=table.init_valves,
+                                  init_P=table.init[:, N])
+    stats = S.episode_peak_stats(episodes, n, burn_in, t_end)
+    np.testing.assert_array_equal(sm.n_counted, stats["count"])
+    if states:
+        np.testing.assert_allclose(sm.metric("peak_mean"), stats["mean"], **TOL)
+        np.testing.assert_array_equal(sm.metric("peak_max"), stats["max"])
+    if levels is not None and states:
+        np.testing.assert_array_equal(sm.metric("peak"),
+                                      S.peak_share(episodes, levels, n, burn_in, t_end))
+        want = S.dwell_times(episodes, levels, t_end, burn_in)
+        got = sm.dwell_times(t_end, burn_in)
+        for name in ("sync_s", "desync_s", "censored_sync_s", "censored_desync_s"):
+            np.testing.assert_allclose(getattr(got, name), getattr(want, name), **TOL)
+        for name in ("sync_peaks", "desync_peaks"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+        assert (got.n_sync_peaks, got.n_desync_peaks) == (want.n_sync_peaks, want.n_desync_peaks)
+    return stats["count"].sum()
+
+
+@pytest.mark.parametrize("eps", [0.0, 0.15])
+@pytest.mark.parametrize("burn_in", [0.0, 2.345e4])
+def test_paper(eps, burn_in):
+    plant = refsync.preset("paper")
+    orbit, levels, _ = reference_context(plant, "peak")
+    init, _ = default_start(plant, orbit)
+    table, sm = _both(plant, 6e4, init, eps=eps, burn_in=burn_in, levels=levels)
+    assert _check(table, sm, 6e4, burn_in, levels) > 100
+
+
+@pytest.mark.parametrize("eps,burn_in", [(0.0, 0.0), (0.1, 1.11e4)])
+def test_physical_from_spread_with_open_valves(eps, burn_in):
+    """The physical preset from a spread start with valve 1 open: the first episode is in
+    progress at t0 (its peak counts P at t0)."""
+    plant = refsync.preset("physical")
+    orbit, levels, _ = reference_context(plant, "peak")
+    init = S.spread_start(plant)
+    table, sm = _both(plant, 4e4, init, eps=eps, burn_in=burn_in, levels=levels,
+                      valves=[1, 0])
+    assert _check(table, sm, 4e4, burn_in, levels) > 20
+
+
+@pytest.mark.parametrize("eps,burn_in", [(0.0, 5e3), (0.1, 0.0), (0.1, 7.5e3)])
+def test_heterogeneous_ten_cases(eps, burn_in):
+    plant = refsync.load_config(PLANTS / "store-10.toml")
+    init = S.spread_start(plant)
+    probe = simulate(plant, 2e4, init, n=1, progress=False)
+    ep = S.cooling_episodes(probe.events, 10, init_P=probe.init[:, 10])
+    peaks = ep["peak_P"].to_numpy(float)
+    levels = MidLevels(float(np.percentile(peaks, 75)), float(np.percentile(peaks, 25)))
+    table, sm = _both(plant, 3e4, init, eps=eps, burn_in=burn_in, levels=levels, n=3)
+    assert _check(table, sm, 3e4, burn_in, levels) > 0
+
+
+@pytest.mark.parametrize("burn_in", [0.0, 4.2e3])
+def test_rack_plant(burn_in):
+    """A compressor rack: stage changes move no valve (valve integrals) but their P counts in
+    an episode's peak."""
+    plant = refsync.preset("store")
+    init = S.spread_start(plant)
+    table, sm = _both(plant, 2e4, init, eps=0.1, burn_in=burn_in, levels=MidLevels(1.0, 0.8),
+                      n=3)
+    assert (table.events["case"] == 0).any()
+    _check(table, sm, 2e4, burn_in, MidLevels(1.0, 0.8))
+
+
+def test_without_states_and_dense_kernel(monkeypatch):
+    """Without states the time stands in for P (episode counts only), as the table path; the
+    dense kernel (time clock with noise) feeds the same reducer."""
+    plant = refsync.preset("paper")
+    init = S.spread_start(plant)
+    noise = NoiseSpec(0.1, clock="time")
+    table, sm = _both(plant, 2e4, init, eps=0.1, burn_in=3e3, levels=None, states=False,
+                      noise=noise, n=2)
+    assert _check(table, sm, 2e4, 3e3, None, states=False) > 20
+
+
+@pytest.mark.parametrize("metric", SUMMARY_METRICS)
+def test_prevalence_same_numbers(metric, monkeypatch):
+    plant = refsync.preset("paper")
+    kw = dict(n=6, t_end=3e4, seed=2, burn_in=2e3, metric=metric, threads=1)
+    new = estimate_prevalence(plant, 0.15, **kw)
+    monkeypatch.setattr(PV, "STREAMING", False)
+    old = estimate_prevalence(plant, 0.15, **kw)
+    np.testing.assert_allclose(new.per_trajectory, old.per_trajectory, **TOL)
+    np.testing.assert_allclose([new.f, new.ci_low, new.ci_high],
+                               [old.f, old.ci_low, old.ci_high], **TOL)
+    assert new.n_peaks == old.n_peaks and new.n_valid == old.n_valid
+    for k, x in old.dwell.items():
+        assert new.dwell[k] == pytest.approx(x, rel=1e-12, abs=1e-12, nan_ok=True), k
