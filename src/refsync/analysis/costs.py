@@ -57,7 +57,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import brentq
 from scipy.special import exprel
 
 from .. import validation as v
@@ -65,6 +64,14 @@ from ..model.parameters import Plant
 from ..noise.thickening import NoiseSpec
 from ..results.io import json_ready
 from .prevalence import CI_METHODS, confidence_interval
+
+
+def brentq(*args, **kwargs):
+    """scipy.optimize.brentq, imported on first use (the import costs about 0.6 s, paid by
+    every sweep worker that only needs this module's names)."""
+    from scipy.optimize import brentq as _brentq
+    return _brentq(*args, **kwargs)
+
 
 BATCH = 256  # trajectories simulated at once (as refsync.analysis.prevalence)
 DAY_S = 86400.0

@@ -155,7 +155,6 @@ def confidence_interval(values, method: str = "t", confidence: float = 0.95,
                         upper: float | None = 1.0, seed: int = 0) -> tuple[float, float, float]:
     """(mean, low, high) of i.i.d. per-trajectory values (NaN ignored); see the module
     docstring. ``upper`` clips the interval above (None: no upper clip); 0 clips below."""
-    from scipy import stats
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
     if len(x) == 0:
@@ -166,9 +165,13 @@ def confidence_interval(values, method: str = "t", confidence: float = 0.95,
     if np.all(x == x[0]):
         return mean, mean, mean
     if method == "t":
-        half = stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x))
+        # the Student-t quantile (scipy.stats.t.ppf calls the same stdtrit; importing
+        # scipy.stats costs each sweep worker about 0.6 s)
+        from scipy.special import stdtrit
+        half = stdtrit(len(x) - 1, 0.5 + confidence / 2) * np.std(x, ddof=1) / math.sqrt(len(x))
         lo, hi = mean - half, mean + half
     elif method == "bca":
+        from scipy import stats
         res = stats.bootstrap((x,), np.mean, confidence_level=confidence, method="BCa",
                               n_resamples=9999, random_state=np.random.default_rng(seed))
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)

@@ -28,7 +28,7 @@ order of floating-point sums differs (rounding, about 1e-16 relative).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .layout import EV_T, EVI_CASE, EVI_VALVE
 
@@ -60,7 +60,7 @@ def _clip(t, lo, hi):
     return min(max(t, lo), hi)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def reduce_events(ev_real, ev_int, ev_count, use_p, lo, t_end, levels, classify,
                   acc_f, acc_i, valve, last_switch, open_time, count_time,
                   run_len, run_label, run_peaks):
@@ -71,7 +71,7 @@ def reduce_events(ev_real, ev_int, ev_count, use_p, lo, t_end, levels, classify,
     ``classify``."""
     n = ev_count.shape[0]
     N = valve.shape[1]
-    for r in range(n):
+    for r in prange(n):  # trajectories are independent
         cnt = ev_count[r]
         for e in range(cnt):
             t = ev_real[r, e, EV_T]
