@@ -151,3 +151,13 @@ def test_prevalence_same_numbers(metric, monkeypatch):
     assert new.n_peaks == old.n_peaks and new.n_valid == old.n_valid
     for k, x in old.dwell.items():
         assert new.dwell[k] == pytest.approx(x, rel=1e-12, abs=1e-12, nan_ok=True), k
+
+
+def test_bad_input_is_named():
+    plant = refsync.preset("paper")
+    with pytest.raises(refsync.errors.InputError, match="burn_in"):
+        simulate(plant, 1e3, S.spread_start(plant), progress=False,
+                 summaries=SummarySpec(burn_in=2e3))
+    run = simulate(plant, 1e3, S.spread_start(plant), progress=False, summaries=SummarySpec())
+    with pytest.raises(refsync.errors.InputError, match="metric"):
+        run.summaries.metric("phase")

@@ -99,6 +99,11 @@ class TrajectorySummaries:
 
     def metric(self, metric: str, overlap_reference=None) -> np.ndarray:
         """Per-trajectory values of one of :data:`SUMMARY_METRICS`."""
+        from . import validation as v
+        metric = v.choice(metric, "argument metric", SUMMARY_METRICS)
+        if metric == "overlap" and overlap_reference is None:
+            v.fail("argument overlap_reference", None, "the orbit's pair-open share (> 0)",
+                   "missing for the overlap metric")
         total = self.n_counted
         with np.errstate(invalid="ignore", divide="ignore"):
             if metric == "peak":
@@ -113,7 +118,7 @@ class TrajectorySummaries:
             return self.occupancy().chi()
         if metric == "coincidence":
             return self.occupancy().coincidence()
-        raise ValueError(f"metric {metric!r} is not one of {SUMMARY_METRICS}")
+        raise AssertionError(metric)  # unreachable: checked above
 
     def dwell_times(self, t_end: float, burn_in: float):
         """The dwell times (:class:`refsync.analysis.sync.DwellTimes`), as the event path's
@@ -136,8 +141,10 @@ class StreamingSummaries:
 
     def __init__(self, spec: SummarySpec, n: int, N: int, init_x, init_valves, t0: float,
                  t_end: float, ev_cap: int, states: bool):
+        from . import validation as v
         from .kernels import summaries as KS
         self.KS = KS
+        v.in_range(spec.burn_in, "argument summaries (burn_in)", 0.0, t_end, hi_open=True)
         self.spec, self.t_end = spec, float(t_end)
         self.lo = max(float(t0), float(spec.burn_in))
         self.use_p = bool(states)
