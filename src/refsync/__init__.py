@@ -21,6 +21,7 @@ from .model.presets import preset, PRESETS  # noqa: E402
 from .model.config import load_config  # noqa: E402
 from .model.physical import PhysicalParameters, derive_coefficients  # noqa: E402
 from .noise.thickening import NoiseSpec, CLOCKS, METHODS  # noqa: E402
+from .model.remedies import Remedy  # noqa: E402
 from .simulation import simulate  # noqa: E402
 from .analysis.orbit import find_orbit  # noqa: E402
 
@@ -28,5 +29,5 @@ __all__ = [
     "__version__", "RefsyncError", "InputError", "ZenoError",
     "CaseParameters", "Plant", "preset", "PRESETS", "load_config",
     "PhysicalParameters", "derive_coefficients", "NoiseSpec", "CLOCKS", "METHODS",
-    "simulate", "find_orbit",
+    "simulate", "find_orbit", "Remedy",
 ]

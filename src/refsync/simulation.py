@@ -17,6 +17,7 @@ from .kernels import layout as LY
 from .kernels import queue as Q
 from .kernels.rng import seed_states
 from .model.parameters import Plant
+from .model.remedies import Remedy
 from .noise.thickening import CLOCK_CODE, METHOD_CODE, NoiseSpec
 from .results.simulation_result import SimulationResult
 
@@ -30,15 +31,17 @@ BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~
 # exact method with the distance clock, and for the exact method without noise (eps = 0 for
 # every case: the clock does not matter, and every clock then gives bit-identical events);
 # the dense kernel (kernels/ensemble.py) otherwise. "dense" forces the dense kernel (tests
-# compare the two).
+# compare the two). The lockout remedy runs on the dense kernel (the queue kernel does not
+# implement it); dither runs on both.
 KERNEL = "auto"
 
 
 LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its counters
 
 
-def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False) -> bool:
-    if KERNEL == "dense":
+def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
+                      remedy: Remedy | None = None) -> bool:
+    if KERNEL == "dense" or (remedy is not None and remedy.kind == "lockout"):
         return False
     if has_rack and not QUEUE_RACK:
         return False
@@ -108,7 +111,8 @@ def pack_plant(plant: Plant, eps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cases = np.empty((plant.n_cases, LY.CASE_COLS))
     for col, name in enumerate(LY.CASE_COLUMNS):
         cases[:, col] = eps if name == "eps" else arr[name]
-    control = np.array([math.inf, -math.inf, 0.0])
+    control = np.zeros(LY.CTRL_COLS)
+    control[[LY.CTRL_P_ON, LY.CTRL_P_OFF]] = math.inf, -math.inf
     rack = plant.compressor
     if rack is None:
         stages = np.array([[plant.alpha, plant.beta]], dtype=np.float64)
@@ -144,7 +148,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
              n: int = 1, seed: int = 0, threads: int | None = None, sample_dt: float | None = None,
              t0: float = 0.0, record_events: bool = True, record_states: bool = True,
              progress: bool | None = None, seed_offset: int = 0,
-             stages=None) -> SimulationResult:
+             stages=None, remedy: Remedy | None = None) -> SimulationResult:
     """Simulate ``n`` trajectories of the plant on [t0, t_end] seconds.
 
     Parameters
@@ -167,6 +171,10 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     With a rack the event table gains the column ``stages`` (stages running after each
     event) and stage changes are rows with ``case = 0`` (``valve`` 1: a start, 0: a stop);
     the result's ``final_stages`` holds the stages running at t_end.
+
+    remedy : a de-synchronizing remedy (:class:`refsync.model.remedies.Remedy`: ``dither``
+        or ``lockout``), default none (bit-identical to the plant without one); exact method
+        only. The event table keeps its columns: a dithered band shows in T at each switching.
 
     Returns
     -------
@@ -197,6 +205,16 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         v.fail("method", noise.method, "exact (the sampled method does not model the "
                "compressor rack)", "not supported with [compressor]")
     start_stages = _initial_stages(plant, stages, n)
+    if remedy is not None:
+        if not isinstance(remedy, Remedy):
+            v.fail("argument remedy", remedy, "a refsync Remedy(kind, level, max_overshoot)",
+                   "not a Remedy")
+        remedy = remedy.validated(plant, eps)
+        if method != K.METHOD_EXACT:
+            v.fail("method", noise.method, "exact (remedies are simulated by the exact "
+                   "method only)", f"not supported with the {remedy.kind} remedy")
+        control[[LY.CTRL_REMEDY, LY.CTRL_REM_LEVEL, LY.CTRL_REM_OVER]] = \
+            remedy.code, remedy.level, remedy.max_overshoot
 
     x = np.ascontiguousarray(np.broadcast_to(x0, (n, N + 1)), dtype=np.float64).copy()
     valve = np.ascontiguousarray(np.broadcast_to(d0, (n, N))).astype(np.int8).copy()
@@ -205,7 +223,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     clock_state = np.zeros((n, LY.CLK_COLS))
     clock_state[:, LY.CLK_T] = t0
     clock_state[:, LY.CLK_TIMER] = math.inf  # no stage change has happened yet
+    clock_state[:, [LY.CLK_OPEN_LAST, LY.CLK_OPEN_OTHER]] = -math.inf  # nor a valve opening
     counts = np.zeros((n, LY.CNT_COLS), dtype=np.int64)
+    counts[:, LY.CNT_OPEN_CASE] = -1
     counts[:, LY.CNT_STAGES] = start_stages
     noise_state = np.zeros((n, LY.NOISE_ROWS, N))
     rng = seed_states(seed, n, seed_offset)
@@ -213,8 +233,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     sdt = float(sample_dt or 0.0)
     times = np.array([t0, t_end, dt, sdt], dtype=np.float64)
     options = np.array([method, clock, int(record_events), int(record_states)], dtype=np.int64)
+    K.init_remedy(control, noise_state, rng)
     K.init_levels(method, clock, cases, x, valve, noise_state, rng)
-    use_queue = _use_queue_kernel(method, clock, eps, has_rack)
+    use_queue = _use_queue_kernel(method, clock, eps, has_rack, remedy)
     if use_queue:
         k_group, k_values = Q.k_groups(cases[:, LY.CASE_K])
     qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
@@ -309,6 +330,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         provenance["compressor"] = plant.compressor.to_dict()
         provenance["init_stages"] = (int(start_stages[0]) if (start_stages == start_stages[0]).all()
                                      else "per trajectory")
+    if remedy is not None:
+        provenance["remedy"] = remedy.to_dict()
     if samples is not None:
         samples.attrs.update({k: json_attr(v_) for k, v_ in provenance.items()})
     return SimulationResult(events=events, samples=samples, init=init_x, init_valves=init_v,

@@ -31,9 +31,11 @@ from numba import njit, prange
 
 from .flows import rate
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
-                     CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
-                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, EV_T, EVI_CASE, EVI_J, EVI_STAGES,
-                     EVI_VALVE, NOISE_AUX, NOISE_LAM, NOISE_LEV, OPT_CLOCK, OPT_METHOD,
+                     CASE_TU, CLK_OPEN_LAST, CLK_OPEN_OTHER, CLK_T, CLK_TIMER, CNT_J,
+                     CNT_KSAMPLE, CNT_OPEN_CASE, CNT_STAGES, CNT_STATUS, CTRL_MIN_STEP,
+                     CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REM_OVER, CTRL_REMEDY, EV_T,
+                     EVI_CASE, EVI_J, EVI_STAGES, EVI_VALVE, NOISE_AUX, NOISE_BAND, NOISE_LAM,
+                     NOISE_LEV, NOISE_WAIT, OPT_CLOCK, OPT_METHOD, REM_DITHER, REM_LOCKOUT,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RACK_CASE, RUN_DT, RUN_SAMPLE_DT,
                      RUN_T0, RUN_T_END, STAGE_ALPHA, STAGE_BETA)
 from .quadrature import WG, WGK, XGK
@@ -47,6 +49,30 @@ RUNNING, FINISHED, BUFFER_FULL, ZENO = 0, 1, 2, 3
 TIE_RTOL = 1e-13
 TIE_ATOL = 1e-12
 MAX_ZERO_STEPS_PER_CASE = 4
+LOCK_RTOL = 1e-15  # lockout: a valve is free within this (relative to |t|, >= TIE_ATOL) of
+                   # its free time (the free time is computed as t_now + (free - t_now))
+
+
+@njit(cache=True)
+def lock_free_time(q, clock_row, count_row, level):
+    """Lockout: the time (s) from which case q may open: ``level`` seconds after the last
+    opening of any other case (-inf before any)."""
+    last = clock_row[CLK_OPEN_LAST] if count_row[CNT_OPEN_CASE] != q else clock_row[CLK_OPEN_OTHER]
+    return last + level
+
+
+@njit(cache=True)
+def lock_is_free(t, free):
+    return t >= free - max(TIE_ATOL, LOCK_RTOL * abs(t))
+
+
+@njit(cache=True)
+def lock_record_opening(q, t, clock_row, count_row):
+    """Lockout: case q opened at t (keeps the last opening and the last one by another case)."""
+    if count_row[CNT_OPEN_CASE] != q:
+        clock_row[CLK_OPEN_OTHER] = clock_row[CLK_OPEN_LAST]
+        count_row[CNT_OPEN_CASE] = q
+    clock_row[CLK_OPEN_LAST] = t
 
 
 @njit(cache=True)
@@ -315,12 +341,18 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     p_on = control[CTRL_P_ON]
     p_off = control[CTRL_P_OFF]
     min_step = control[CTRL_MIN_STEP]
+    dither = control[CTRL_REMEDY] == REM_DITHER
+    lockout = control[CTRL_REMEDY] == REM_LOCKOUT
+    rem_level = control[CTRL_REM_LEVEL]
     N = valve.shape[1]
     xr = x[r]
     Tr = xr[:N]
     Vr = valve[r]
     lev = noise[r, NOISE_LEV]
     lam = noise[r, NOISE_LAM]
+    band = noise[r, NOISE_BAND]
+    wait = noise[r, NOISE_WAIT]
+    forced = np.zeros(N, dtype=np.bool_)  # lockout: the opening is forced by the overshoot
     cand = np.empty(N)
     win_in = np.empty(N)
     win_out = np.empty(N)
@@ -340,11 +372,20 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         A, B = mode_coeffs(xr[N], alpha, stages[st, STAGE_BETA] + msum)
         s_min = INF
         s_brk = INF  # earliest re-entry into a neighbourhood (a stop without switching)
+        t_now = clock_state[r, CLK_T]
         for q in range(N):
             direction = -1.0 if Vr[q] else 1.0
-            thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
+            thr = (cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]) + band[q]
             eq = cs[q, CASE_EPS]
-            if eq == 0.0 or clock == CLOCK_DISTANCE:
+            if lockout and wait[q] != 0.0:
+                # Waiting after its cut-in: it opens when free, or at T_u + max_overshoot.
+                s_free = lock_free_time(q, clock_state[r], counts[r], rem_level) - t_now
+                s_over = _case_cross(cs, q, Tr[q], 0, A, B, alpha,
+                                     cs[q, CASE_TU] + control[CTRL_REM_OVER], 1.0, 0.0)
+                forced[q] = s_over <= s_free
+                cand[q] = max(0.0, min(s_free, s_over))
+                win_in[q] = INF
+            elif eq == 0.0 or clock == CLOCK_DISTANCE:
                 L = thr + direction * lev[q] if eq > 0.0 else thr
                 cand[q] = _case_cross(cs, q, Tr[q], Vr[q], A, B, alpha, L, direction, 0.0)
                 win_in[q] = INF
@@ -360,7 +401,6 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         if has_rack:
             s_rack, rack_dir = rack_next(st, K, clock_state[r, CLK_TIMER], A, B, alpha, p_on,
                                          p_off, min_step)
-        t_now = clock_state[r, CLK_T]
         s_event = min(s_min, s_rack)
         step = s_event
         switching = True
@@ -386,7 +426,7 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             for q in range(N):
                 if cs[q, CASE_EPS] > 0.0 and win_in[q] < step:
                     direction = -1.0 if Vr[q] else 1.0
-                    thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
+                    thr = (cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]) + band[q]
                     lam[q] += integrate_intensity(q, win_in[q], min(win_out[q], step), clock,
                                                   Tr, Vr, cs, thr, direction, cs[q, CASE_EPS],
                                                   A, B, alpha)
@@ -423,10 +463,20 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                              ev_count)
         for q in range(N):
             if cand[q] - s_event <= tol:
+                if lockout and not Vr[q]:
+                    if not forced[q] and not lock_is_free(
+                            t_ev, lock_free_time(q, clock_state[r], counts[r], rem_level)):
+                        wait[q] = 1.0  # its cut-in while locked out (no jump): it waits
+                        continue
+                    wait[q] = 0.0
+                    forced[q] = False
+                    lock_record_opening(q, t_ev, clock_state[r], counts[r])
                 Vr[q] = 1 - Vr[q]
                 msum += cs[q, CASE_M] if Vr[q] else -cs[q, CASE_M]
                 counts[r, CNT_J] += 1
                 lam[q] = 0.0
+                if dither and not Vr[q]:  # a cut-out: the next cycle's band offset
+                    band[q] = rem_level * (2.0 * uniform01(rng[r]) - 1.0)
                 lev[q] = _new_level(clock, METHOD_EXACT, cs[q, CASE_EPS], rng[r])
                 if record_events:
                     record_event(r, t_ev, counts[r, CNT_J], q, Vr[q], counts[r, CNT_STAGES], Tr,
@@ -568,7 +618,7 @@ def init_levels(method, clock, cs, x, valve, noise, rng):
     for r in range(n):
         for q in range(N):
             direction = -1.0 if valve[r, q] else 1.0
-            thr = cs[q, CASE_TL] if valve[r, q] else cs[q, CASE_TU]
+            thr = (cs[q, CASE_TL] if valve[r, q] else cs[q, CASE_TU]) + noise[r, NOISE_BAND, q]
             eq = cs[q, CASE_EPS]
             lo = max(direction * (x[r, q] - thr), -eq)
             if clock == CLOCK_DISTANCE and method == METHOD_EXACT:
@@ -576,3 +626,15 @@ def init_levels(method, clock, cs, x, valve, noise, rng):
             else:
                 noise[r, NOISE_LEV, q] = exponential(rng[r])
             noise[r, NOISE_AUX, q] = lo if eq > 0.0 else -INF
+
+
+@njit(cache=True)
+def init_remedy(control, noise, rng):
+    """Dither: draw each trajectory's first band offsets (cases in order), before the noise
+    draws of :func:`init_levels`. Other remedies draw nothing."""
+    if control[CTRL_REMEDY] != REM_DITHER:
+        return
+    n, _, N = noise.shape
+    for r in range(n):
+        for q in range(N):
+            noise[r, NOISE_BAND, q] = control[CTRL_REM_LEVEL] * (2.0 * uniform01(rng[r]) - 1.0)

@@ -32,6 +32,12 @@ neutral-zone controller::
     CTRL_P_OFF     bar   a stage stops when P <= p_off and s >= 1
     CTRL_MIN_STEP  s     least time between two stage changes
 
+and, for every plant, the remedy (:mod:`refsync.model.remedies`; 0 0 0 without one)::
+
+    CTRL_REMEDY     code   0 none, 1 dither, 2 lockout
+    CTRL_REM_LEVEL  degrees C (dither: offsets uniform on [-level, level]) or s (lockout)
+    CTRL_REM_OVER   degrees C  lockout: a waiting valve opens at T_u + max_overshoot
+
 Run
 ---
 ``times`` float64 [4]: RUN_T0, RUN_T_END (s), RUN_DT (sampled method's step, s),
@@ -43,12 +49,17 @@ Per-trajectory state (row r)
 ``x``      float64 [n, N + 1]: T_1 ... T_N (degrees C), P (bar).
 ``valve``  int8 [n, N]: delta_i.
 ``clock``  float64 [n, CLK_COLS]: CLK_T (hybrid time, s), CLK_TIMER (s since the last stage
-           change, +inf before the first).
+           change, +inf before the first), lockout: CLK_OPEN_LAST (time of the last valve
+           opening, s, -inf before the first) and CLK_OPEN_OTHER (time of the last opening of
+           a case other than that one).
 ``counts`` int64 [n, CNT_COLS]: CNT_J (jumps), CNT_STAGES (stages running), CNT_KSAMPLE (next
-           sample index), CNT_STATUS (RUNNING, FINISHED, BUFFER_FULL, ZENO).
+           sample index), CNT_STATUS (RUNNING, FINISHED, BUFFER_FULL, ZENO), lockout:
+           CNT_OPEN_CASE (0-based case of the last opening, -1 before the first).
 ``noise``  float64 [n, NOISE_ROWS, N]: NOISE_LEV (distance clock: the switching offset U of
            the active facet; other clocks: its exponential target E), NOISE_LAM (integrated
-           hazard so far), NOISE_AUX (sampled method, distance clock: running maximum of u).
+           hazard so far), NOISE_AUX (sampled method, distance clock: running maximum of u),
+           NOISE_BAND (dither: the band offset of the current cycle, degrees C; else 0),
+           NOISE_WAIT (lockout: 1 while the valve has reached its cut-in and waits, else 0).
 ``rng``    uint64 [n, 4]: xoshiro256** states.
 
 Buffers (flushed by the driver when full)
@@ -70,17 +81,19 @@ STAGE_ALPHA, STAGE_BETA = 0, 1
 STAGE_COLS = 2
 
 CTRL_P_ON, CTRL_P_OFF, CTRL_MIN_STEP = 0, 1, 2
-CTRL_COLS = 3
+CTRL_REMEDY, CTRL_REM_LEVEL, CTRL_REM_OVER = 3, 4, 5
+CTRL_COLS = 6
+REM_NONE, REM_DITHER, REM_LOCKOUT = 0, 1, 2  # CTRL_REMEDY codes
 
 RUN_T0, RUN_T_END, RUN_DT, RUN_SAMPLE_DT = 0, 1, 2, 3
 OPT_METHOD, OPT_CLOCK, OPT_RECORD_EVENTS, OPT_RECORD_STATES = 0, 1, 2, 3
 
-CLK_T, CLK_TIMER = 0, 1
-CLK_COLS = 2
-CNT_J, CNT_STAGES, CNT_KSAMPLE, CNT_STATUS = 0, 1, 2, 3
-CNT_COLS = 4
-NOISE_LEV, NOISE_LAM, NOISE_AUX = 0, 1, 2
-NOISE_ROWS = 3
+CLK_T, CLK_TIMER, CLK_OPEN_LAST, CLK_OPEN_OTHER = 0, 1, 2, 3
+CLK_COLS = 4
+CNT_J, CNT_STAGES, CNT_KSAMPLE, CNT_STATUS, CNT_OPEN_CASE = 0, 1, 2, 3, 4
+CNT_COLS = 5
+NOISE_LEV, NOISE_LAM, NOISE_AUX, NOISE_BAND, NOISE_WAIT = 0, 1, 2, 3, 4
+NOISE_ROWS = 5
 
 EV_T = 0
 EVI_J, EVI_CASE, EVI_VALVE, EVI_STAGES = 0, 1, 2, 3

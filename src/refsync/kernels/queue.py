@@ -38,7 +38,8 @@ the bookkeeping differs (``docs/performance.md``):
 Simultaneous switchings (times within the dense kernel's tie tolerance switch at one instant,
 in case order), the draw order (one draw per case at the start, then one per switching in
 case order within a tie), sample recording, buffer limits and Zeno detection follow the
-dense kernel.
+dense kernel. The dither remedy shifts a case's levels by its band offset (drawn at each
+cut-out, before the noise draw, as in the dense kernel); lockout runs on the dense kernel.
 """
 import math
 
@@ -50,13 +51,15 @@ from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER
                        record_event, samples_before)
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
-                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, NOISE_LEV, RACK_CASE,
+                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REMEDY,
+                     NOISE_BAND, NOISE_LEV, RACK_CASE, REM_DITHER,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
                      STAGE_ALPHA, STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
 from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
 from .heap import heap_pop, heap_push, heapify
+from .rng import uniform01
 
 INF = math.inf
 # Lower bounds are lowered by this much (absolute s, and relative to s and |t|) so that
@@ -171,6 +174,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     beta = stages[stage, STAGE_BETA]
     alpha_max = stages[K, STAGE_ALPHA]
     lev = noise[r, NOISE_LEV]
+    band = noise[r, NOISE_BAND]  # dither's band offsets (0 without the remedy)
+    dither = control[CTRL_REMEDY] == REM_DITHER
     N = valve.shape[1]
     G = kg.shape[0]
     xr = x[r]
@@ -235,7 +240,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     nc = 0
     no = 0
     for q in range(N):
-        Lv[q] = _level(q, Vr[q], Tl, Tu, eps, lev[q])
+        Lv[q] = _level(q, Vr[q], Tl, Tu, eps, lev[q]) + band[q]
         tref[q] = t_now
         Tref[q] = Tr[q]
         if Vr[q]:
@@ -551,9 +556,11 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             Vr[q] = 1 - Vr[q]
             msum += m[q] if Vr[q] else -m[q]
             counts[r, CNT_J] += 1
+            if dither and not Vr[q]:  # a cut-out: the next cycle's band offset
+                band[q] = control[CTRL_REM_LEVEL] * (2.0 * uniform01(rng[r]) - 1.0)
             U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, eps[q], rng[r])
             lev[q] = U
-            Lv[q] = _level(q, Vr[q], Tl, Tu, eps, U)
+            Lv[q] = _level(q, Vr[q], Tl, Tu, eps, U) + band[q]
             tref[q] = t_now
             cref[q] = tc
             Tref[q] = xs[q]
