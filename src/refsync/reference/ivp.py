@@ -18,6 +18,16 @@ still due then. Integration stops at the crossings P = p_on (upwards) and P = p_
 (downwards) only while the timer has run out, and at the timer's expiry otherwise. At one
 instant the rack acts first (a row with ``case = 0``, ``valve`` 1 for a start and 0 for a
 stop), then the valves in case order; every row carries ``stages``, the stages running after it.
+
+Remedies (``remedy``, :mod:`refsync.model.remedies`), followed literally:
+
+* ``dither``: case i switches at T_u,i + o and T_l,i + o, with o the case's current band
+  offset, taken in turn from ``band_offsets[i]`` (the first at t0, the next after each
+  cut-out). The reference draws nothing: tests feed it the offsets of a kernel run.
+* ``lockout``: a closed valve that reaches T_u at t with t < (last opening of another valve)
+  + level waits (no row); a waiting valve's event is T = T_u + max_overshoot instead, and the
+  integration also stops at its free time. At an instant valves are taken in case order and
+  each opening locks the valves after it, so free valves open one at a time, level apart.
 """
 from __future__ import annotations
 
@@ -35,7 +45,8 @@ U_TOL = 1e-10  # degrees C: facets this close at a switching instant switch with
 
 def simulate_ivp(plant: Plant, t_end: float, init, valves=None, rtol: float = 1e-12,
                  atol: float = 1e-12, max_events: int | None = None, method: str = "DOP853",
-                 t0: float = 0.0, stages: int | None = None) -> pd.DataFrame:
+                 t0: float = 0.0, stages: int | None = None, remedy=None,
+                 band_offsets=None) -> pd.DataFrame:
     """Simulate one deterministic trajectory with ``solve_ivp`` and events.
 
     Parameters
@@ -49,6 +60,9 @@ def simulate_ivp(plant: Plant, t_end: float, init, valves=None, rtol: float = 1e
     method : ``solve_ivp`` method (default DOP853, the most accurate explicit one).
     t0 : s, initial time.
     stages : stages running at t0 with a rack (default ``plant.compressor.start_stages``).
+    remedy : a :class:`refsync.model.remedies.Remedy` (dither or lockout), default none.
+    band_offsets : dither only: per case, the sequence of band offsets (degrees C) of its
+        cycles (module docstring).
 
     Returns
     -------
@@ -62,11 +76,17 @@ def simulate_ivp(plant: Plant, t_end: float, init, valves=None, rtol: float = 1e
     t_end = v.in_range(t_end, "t_end", t0, None, lo_open=True)
     x0, d0 = validate_init(plant, init if isinstance(init, str) else [np.ravel(init).tolist()],
                            valves)
-    if plant.compressor is not None:
+    if remedy is not None:
+        remedy = remedy.validated(plant)
+        if remedy.kind == "dither" and (band_offsets is None or len(band_offsets) != plant.n_cases):
+            v.fail("argument band_offsets", band_offsets, f"{plant.n_cases} sequences of "
+                   "offsets (degrees C), one per case", "needed for dither")
+    if plant.compressor is not None or remedy is not None:
         rack = plant.compressor
-        s0 = rack.start_stages if stages is None else v.as_int(stages, "argument stages", 0,
-                                                                rack.stages)
-        return _simulate_rack(plant, t0, t_end, x0[0], d0[0], s0, rtol, atol, max_events, method)
+        s0 = 0 if rack is None else (rack.start_stages if stages is None else v.as_int(
+            stages, "argument stages", 0, rack.stages))
+        return _simulate_rack(plant, t0, t_end, x0[0], d0[0], s0, rtol, atol, max_events, method,
+                              remedy, band_offsets)
     N = plant.n_cases
     get = lambda name: np.array([getattr(c, name) for c in plant.cases])  # noqa: E731
     a, b, c, d, e, m, T_l, T_u = (get(k) for k in ("a", "b", "c", "d", "e", "m", "T_l", "T_u"))
@@ -130,13 +150,36 @@ def simulate_ivp(plant: Plant, t_end: float, init, valves=None, rtol: float = 1e
     return df
 
 
-def _simulate_rack(plant, t0, t_end, x0, d0, s0, rtol, atol, max_events, method):
-    """:func:`simulate_ivp` for a plant with a compressor rack (see the module docstring)."""
+def _simulate_rack(plant, t0, t_end, x0, d0, s0, rtol, atol, max_events, method, remedy=None,
+                   band_offsets=None):
+    """:func:`simulate_ivp` for a plant with a compressor rack or a remedy (see the module
+    docstring); without a rack the manifold has the plant's fixed (alpha, beta)."""
     N = plant.n_cases
     rack = plant.compressor
-    K, p_on, p_off, min_step = rack.stages, rack.p_on, rack.p_off, rack.min_step_s
+    if rack is None:  # no controller: its thresholds are never live
+        K, p_on, p_off, min_step = 0, np.inf, -np.inf, np.inf
+        rack_alpha, rack_beta = (lambda s: plant.alpha), (lambda s: plant.beta)
+    else:
+        K, p_on, p_off, min_step = rack.stages, rack.p_on, rack.p_off, rack.min_step_s
+        rack_alpha, rack_beta = rack.alpha, rack.beta
     get = lambda name: np.array([getattr(c, name) for c in plant.cases])  # noqa: E731
     a, b, c, d, e, m, T_l, T_u = (get(k) for k in ("a", "b", "c", "d", "e", "m", "T_l", "T_u"))
+    kind = remedy.kind if remedy is not None else None
+    offsets = [list(band_offsets[i]) for i in range(N)] if kind == "dither" else None
+    cycle = [0] * N                       # dither: index of the current offset per case
+    waiting = [False] * N                 # lockout: reached its cut-in, waits
+    t_open = np.full(N, -np.inf)          # lockout: last opening per case
+    over = T_u + (remedy.max_overshoot if kind == "lockout" else 0.0)
+
+    def band(i):
+        if offsets is None:
+            return 0.0
+        if cycle[i] >= len(offsets[i]):
+            raise SimulationError(f"solve_ivp reference: band_offsets of case {i + 1} used up")
+        return offsets[i][cycle[i]]
+
+    def free_time(i):
+        return max([t_open[j] for j in range(N) if j != i], default=-np.inf) + remedy.level
 
     def rhs(t, y, delta, al, be):
         T, P = y[:N], y[N]
@@ -144,7 +187,9 @@ def _simulate_rack(plant, t0, t_end, x0, d0, s0, rtol, atol, max_events, method)
         return np.append(dT, -al * P + be + m @ delta)
 
     def distance(i, y, delta):
-        return T_l[i] - y[i] if delta[i] else y[i] - T_u[i]
+        if delta[i]:
+            return T_l[i] + band(i) - y[i]
+        return y[i] - (over[i] if waiting[i] else T_u[i] + band(i))
 
     def valve_event(i):
         f = lambda t, y, delta, al, be: distance(i, y, delta)  # noqa: E731
@@ -182,15 +227,30 @@ def _simulate_rack(plant, t0, t_end, x0, d0, s0, rtol, atol, max_events, method)
         forced_rack = None
         at_instant = 0
         while not full():
-            reached = [i for i in range(N) if distance(i, y, delta) >= -U_TOL or i == forced]
+            reached = [i for i in range(N) if distance(i, y, delta) >= -U_TOL or i == forced
+                       or (waiting[i] and t >= free_time(i) - 1e-9)]
+            at_forced = forced
             forced = None
             if not reached:
                 break
+            opened = 0
             for i in reached:
                 if full():
                     break
+                if kind == "lockout" and not delta[i]:
+                    by_overshoot = waiting[i] and (y[i] >= over[i] - U_TOL or i == at_forced)
+                    if not by_overshoot and t < free_time(i) - 1e-9:
+                        waiting[i] = True  # locked out: it waits (no row)
+                        continue
+                    waiting[i] = False
+                    t_open[i] = t
                 delta[i] = 1.0 - delta[i]
+                opened += 1
+                if kind == "dither" and not delta[i]:
+                    cycle[i] += 1
                 rows.append((t, len(rows) + 1, i + 1, int(delta[i]), *y, s))
+            if not opened:
+                break
             at_instant += len(reached)
             if at_instant > 2 * N + 2:
                 raise ZenoError(f"solve_ivp reference: {at_instant} switchings at t = {t:.12g} s "
@@ -207,12 +267,14 @@ def _simulate_rack(plant, t0, t_end, x0, d0, s0, rtol, atol, max_events, method)
             t_stop = t_end
         else:
             t_stop = min(t_end, t_expire)
+        t_free = min([free_time(i) for i in range(N) if waiting[i]], default=np.inf)
+        t_stop = min(t_stop, t_free)
         sol = solve_ivp(rhs, (t, t_stop), y, method=method, rtol=rtol, atol=atol,
-                        args=(delta, rack.alpha(s), rack.beta(s)), events=events)
+                        args=(delta, rack_alpha(s), rack_beta(s)), events=events)
         if sol.status == -1:
             raise SimulationError(f"solve_ivp failed at t = {sol.t[-1]:.9g} s: {sol.message}")
-        if sol.status == 0:  # reached t_stop: the end, or the timer's expiry
-            t, y = (t_end if t_stop == t_end else t_expire), sol.y[:, -1].copy()
+        if sol.status == 0:  # reached t_stop: the end, the timer's expiry or a free time
+            t, y = t_stop, sol.y[:, -1].copy()
             if t >= t_end:
                 break
             continue
@@ -229,6 +291,8 @@ def _simulate_rack(plant, t0, t_end, x0, d0, s0, rtol, atol, max_events, method)
         {col: pd.Series(dtype="float64") for col in cols})
     df = df.astype({"trajectory": "int64", "t": "float64", "j": "int64", "case": "int32",
                     "valve": "int8", "stages": "int64"})
+    if rack is None:
+        df = df.drop(columns="stages")
     df.attrs["final"] = [float(x) for x in y]
     df.attrs["final_valves"] = [int(x) for x in delta]
     df.attrs["final_stages"] = int(s)
