@@ -110,11 +110,48 @@ def test_noise_row_equals_todays_prevalence(paper):
     np.testing.assert_array_equal(row["objectives"]["f"], ref.per_trajectory)
 
 
-def test_unavailable_remedies_say_so(paper):
-    for name in ("dither", "lockout"):
-        with pytest.raises(InputError) as e:
-            D.parse_strategy(f"{name}=0:1:3")
-        assert "not available yet" in str(e.value) and "noise, stagger" in str(e.value)
+# -- dither and lockout (kernel remedies, docs/remedies.md) ----------------------------------
+def test_dither_row_is_the_kernels_dither(paper):
+    """A dither row runs refsync.simulate with Remedy('dither', level) on the untreated plant:
+    its costs equal those of that simulation, and its switchings show per-cycle offsets."""
+    from refsync.simulation import simulate
+    assert D.parse_strategy("dither=0:1:3") == ("dither", [0.0, 0.5, 1.0])
+    ctx = D.design_context(paper)
+    row = D.evaluate_row(ctx, "dither", 0.5, NoiseSpec(), n=2, t_end=2e4, seed=4)
+    assert row["plant"] == ctx.plant
+    run = simulate(paper, 2e4, row["init"], n=2, seed=4, remedy=refsync.Remedy("dither", 0.5))
+    ev = run.events
+    off = ev.loc[(ev["case"] == 1) & (ev["valve"] == 1), "T_1"].to_numpy() - 5.0
+    assert np.all(np.abs(off) <= 0.5 + 1e-9) and off.std() > 0.1  # a fresh offset per cycle
+    ref = D.cost_objectives(run, ctx.plant, 2e4, 0.0)
+    for k in ("share_above_t_u", "temperature_mean_c", "valve_cycles_per_hour"):
+        np.testing.assert_array_equal(row["objectives"][k], ref[k])
+
+
+def test_lockout_row_is_the_kernels_lockout():
+    """A lockout row on the store plant: no two openings closer than the level unless forced
+    by the overshoot, and the row's valve cycles are those of that simulation."""
+    from refsync.simulation import simulate
+    store = refsync.preset("store")
+    assert D.parse_strategy("lockout=0:60:3") == ("lockout", [0.0, 30.0, 60.0])
+    ctx = D.design_context(store)
+    row = D.evaluate_row(ctx, "lockout", 60.0, NoiseSpec(), n=1, t_end=5e3, seed=2)
+    run = simulate(store, 5e3, row["init"], n=1, seed=2, remedy=refsync.Remedy("lockout", 60.0))
+    ev = run.events
+    op = ev[(ev["case"] >= 1) & (ev["valve"] == 1)]
+    T = np.array([r[f"T_{c}"] for c, (_, r) in zip(op["case"], op.iterrows())])
+    close = np.diff(op["t"].to_numpy()) < 60.0 - 1e-9
+    np.testing.assert_allclose(T[1:][close], 5.0 + 1.0, atol=1e-9)
+    res = D.run_design(store, ["lockout=0:60:2"], n=1, t_end=5e3, seed=2)
+    assert res.rows["valve_cycles_per_hour"].iloc[1] == pytest.approx(
+        row["objectives"]["valve_cycles_per_hour"][0], rel=1e-12)
+
+
+def test_kernel_remedy_levels_are_checked(paper):
+    with pytest.raises(InputError, match=r"--strategy dither level: 2.6 is too large"):
+        D.design_rows(["dither=0:2.6:2"], paper)
+    with pytest.raises(InputError, match=r"--strategy lockout: -1"):
+        D.design_rows(["lockout=-1:0:2"], paper)
 
 
 # -- grid and targets --------------------------------------------------------------------------
@@ -279,8 +316,8 @@ def test_cli_json_shape_and_overwrite(tmp_path):
 
 
 @pytest.mark.parametrize("extra,words", [
-    (["--strategy", "dither=0:0.2:3"], ["dither", "not available yet"]),
-    (["--strategy", "lockout=0:60:3"], ["lockout", "not available yet"]),
+    (["--strategy", "dither=0:2.6:3"], ["dither", "too large", "[0, 2.5)"]),
+    (["--strategy", "lockout=-5:60:3"], ["lockout", "-5"]),
     (["--strategy", "noise=0:0.2:3", "--target", "speed<=1"], ["speed", "allowed", "f, chi"]),
     (["--strategy", "noise=0:0.2:3", "--cost", "comfort"], ["--cost", "comfort"]),
     (["--strategy", "stagger=-9:0:2"], ["stagger", "infeasible"]),

@@ -8,9 +8,11 @@ A *remedy* (strategy) changes a plant, or the noise it runs with, according to o
 * ``stagger``: deterministic offsets (the patent's adjusted cut-in / cut-out temperatures):
   case i's band [T_l, T_u] is shifted by ``-level * (i - 1) / (N - 1)`` degrees C (case 1 keeps
   its band, case N is shifted by ``-level``; N = 1: no shift). The base noise still applies.
-* ``dither`` and ``lockout`` are registered but **not available yet**: both change the
-  switching rule inside the compiled kernels, which are being rewritten (issue 10, packed-array
-  kernels). Asking for them raises a one-line :class:`~refsync.errors.InputError`.
+* ``dither``: each case's band shifted by a fresh uniform draw in [-level, level] degrees C at
+  every cut-out, held for the cycle; ``lockout``: a valve reaching its cut-in less than
+  ``level`` seconds after another opened waits (until then, or until T_u + 1 degree C). Both
+  are switching rules inside the compiled kernels (:class:`~refsync.model.remedies.Remedy`,
+  ``docs/remedies.md``): the plant and the base noise stay as they are.
 
 For each row (strategy, level) :func:`evaluate_row` runs **one** simulation of ``n``
 trajectories and computes every objective from it, per trajectory:
@@ -55,6 +57,7 @@ from .. import __version__
 from .. import validation as v
 from ..errors import InputError, RefsyncError
 from ..model.parameters import Plant
+from ..model.remedies import Remedy
 from ..noise.thickening import NoiseSpec
 
 CONFIDENCE = 0.95
@@ -203,6 +206,10 @@ class Strategy:
         """The plant and noise of a row at ``level``."""
         raise NotImplementedError
 
+    def remedy(self, level: float) -> Remedy | None:
+        """The kernel remedy of a row at ``level`` (None: the plant and noise say it all)."""
+        return None
+
 
 @dataclass(frozen=True)
 class NoiseStrategy(Strategy):
@@ -230,6 +237,26 @@ class StaggerStrategy(Strategy):
 
 
 @dataclass(frozen=True)
+class KernelRemedyStrategy(Strategy):
+    """``dither`` and ``lockout``: a :class:`~refsync.model.remedies.Remedy` the kernels
+    simulate; the plant and the base noise are unchanged."""
+
+    def check_level(self, plant, level, source, base_noise=None):
+        level = v.in_range(level, source, 0.0, None)
+        if plant is not None:
+            eps = None if base_noise is None else base_noise.eps_array(plant)
+            Remedy(self.name, level).validated(plant, eps, source=source)
+        return level
+
+    def apply(self, plant, level, base_noise, source):
+        self.check_level(plant, level, source, base_noise)
+        return plant, base_noise
+
+    def remedy(self, level):
+        return Remedy(self.name, float(level))
+
+
+@dataclass(frozen=True)
 class UnavailableStrategy(Strategy):
     reason: str = ""
 
@@ -241,17 +268,15 @@ class UnavailableStrategy(Strategy):
         self.check_level(plant, level, source)
 
 
-_KERNEL_REASON = ("it changes the switching rule inside the compiled kernels, which are being "
-                  "rewritten for the compressor rack; see docs/design.md")
 STRATEGIES: dict[str, Strategy] = {
     "noise": NoiseStrategy("noise", "degC", "half-width of deliberate switching noise on every "
                            "case"),
     "stagger": StaggerStrategy("stagger", "degC", "case i's band shifted by "
                                "-level (i - 1) / (N - 1)"),
-    "dither": UnavailableStrategy("dither", "degC", "each band shifted by a fresh uniform draw "
-                                  "in [-level, level] at every cut-out", False, _KERNEL_REASON),
-    "lockout": UnavailableStrategy("lockout", "s", "a valve due to open within level seconds "
-                                   "of another's opening waits", False, _KERNEL_REASON),
+    "dither": KernelRemedyStrategy("dither", "degC", "each band shifted by a fresh uniform "
+                                   "draw in [-level, level] at every cut-out"),
+    "lockout": KernelRemedyStrategy("lockout", "s", "a valve due to open within level seconds "
+                                    "of another's opening waits (at most until T_u + 1 degC)"),
 }
 
 
@@ -496,7 +521,7 @@ def evaluate_row(ctx: DesignContext, strategy: str, level: float, base_noise: No
     for lo in range(0, n, BATCH):
         m = min(BATCH, n - lo)
         run = simulate(plant, t_end, init, noise=noise, n=m, seed=seed, threads=threads,
-                       seed_offset=start + lo, progress=False)
+                       seed_offset=start + lo, progress=False, remedy=strat.remedy(level))
         kernel += run.kernel_seconds
         metric = ctx.metric
         episodes = None

@@ -11,7 +11,7 @@ from .common import echo_json, horizon, make_noise, plant_options, progress_want
 @plant_options
 @click.option("--strategy", "strategies", multiple=True, metavar="NAME=LO:HI:COUNT",
               help=f"A remedy and COUNT evenly spaced levels from LO to HI (repeatable). NAME: "
-                   f"{', '.join(STRATEGIES)} (dither and lockout are not available yet).")
+                   f"{', '.join(STRATEGIES)}.")
 @click.option("--target", "targets", multiple=True, metavar="COND",
               help="A condition every recommended setting meets, e.g. 'f<=0.5', 'chi<=0.5', "
                    "'starts_per_day<=120' (repeatable; <=, <, >=, >).")
