@@ -57,8 +57,8 @@ from .common import echo_json, horizon, make_noise, plant_options, progress_want
 def command(plant, strategies, targets, cost, metric, epsilon, clock, method, dt, n, t_end,
             burn_in, seed, init, threads, out, overwrite, store, scheduler, workers, chunk,
             as_json):
-    """Compare remedies against synchronization (deliberate noise, staggered bands) on one
-    plant: for each setting, the synchronization measure and the costs with 95 % intervals,
+    """Compare remedies against synchronization (deliberate noise, staggered bands, dithered
+    bands, an opening lockout) on one plant: for each setting, the synchronization measure and the costs with 95 % intervals,
     and the least-cost setting that meets every --target."""
     from ..analysis.design import run_design
     from ..analysis.design_report import check_outputs, write_design
