@@ -58,8 +58,8 @@ def command(plant, strategies, targets, cost, metric, epsilon, clock, method, dt
             burn_in, seed, init, threads, out, overwrite, store, scheduler, workers, chunk,
             as_json):
     """Compare remedies against synchronization (deliberate noise, staggered bands, dithered
-    bands, an opening lockout) on one plant: for each setting, the synchronization measure and the costs with 95 % intervals,
-    and the least-cost setting that meets every --target."""
+    bands, an opening lockout) on one plant: for each setting, the synchronization measure and
+    the costs with 95 % intervals, and the least-cost setting that meets every --target."""
     from ..analysis.design import run_design
     from ..analysis.design_report import check_outputs, write_design
     if not strategies:
