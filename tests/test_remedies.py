@@ -227,3 +227,24 @@ def test_lockout_with_noise_and_chunked_runs_resume():
     np.testing.assert_allclose(a.events["t"], b.events["t"], rtol=0, atol=1e-8)
     deferred, forced = check_lockout(a.events, plant, 45.0, 1.0, eps=0.2)
     assert deferred > 0
+
+
+@pytest.mark.parametrize("clock", ["time", "distance"])
+def test_dither_with_noise_switches_near_the_shifted_band(clock):
+    """With switching noise the cut-in lies within eps of the cycle's shifted T_u: the cut-in
+    and the following cut-out of a cycle are both within level + eps of the band, and their
+    offsets (T - T_u, T - T_l) differ by at most 2 eps (the same shift, two noise draws)."""
+    plant = refsync.preset("paper")
+    level, eps = 0.5, 0.05
+    res, kernel = run(plant, 2e4, PAPER_INIT, n=2, seed=8,
+                      noise=NoiseSpec(epsilon=eps, clock=clock), remedy=Remedy("dither", level))
+    assert kernel == ("dense" if clock == "time" else "queue")
+    for r in range(2):
+        ins, outs = band_offsets(res.events[res.events["trajectory"] == r], plant)
+        for i in range(2):
+            n = min(len(ins[i]), len(outs[i]))
+            assert n > 20
+            assert np.all(np.abs(ins[i]) <= level + eps + 1e-9)
+            assert np.all(np.abs(outs[i]) <= level + eps + 1e-9)
+            assert np.all(np.abs(ins[i][:n] - outs[i][:n]) <= 2 * eps + 1e-9)
+            assert np.std(ins[i]) > 2 * eps  # the shift, not only the noise, moves the cut-in
