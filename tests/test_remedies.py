@@ -70,8 +70,7 @@ def test_dither_with_noise_needs_level_plus_eps_below_half_band():
 @pytest.mark.parametrize("kind", ["dither", "lockout"])
 def test_level_zero_is_the_untreated_plant(kind):
     plant = refsync.preset("paper")
-    kernel = "dense" if kind == "lockout" else "auto"  # lockout runs on the dense kernel
-    base, _ = run(plant, 2e4, PAPER_INIT, kernel=kernel)
+    base, _ = run(plant, 2e4, PAPER_INIT)
     same, _ = run(plant, 2e4, PAPER_INIT, remedy=Remedy(kind, 0.0))
     np.testing.assert_array_equal(base.events["t"], same.events["t"])
     np.testing.assert_array_equal(base.events["case"], same.events["case"])
@@ -171,18 +170,33 @@ def check_lockout(ev, plant, level, over, eps=0.0):
     return deferred, forced
 
 
-def test_lockout_store_spaces_openings_or_forces_them_and_runs_dense():
+@pytest.mark.parametrize("noise", [None, NoiseSpec(epsilon=0.2)])
+def test_lockout_store_spaces_openings_or_forces_them_in_both_kernels(noise):
     plant = refsync.preset("store")
-    res, kernel = run(plant, 2e4, STORE_SYNC, n=2, seed=1, remedy=Remedy("lockout", 60.0))
-    assert kernel == "dense"  # lockout plants run on the dense kernel
-    deferred, forced = check_lockout(res.events, plant, 60.0, 1.0)
-    assert deferred > 20 and forced > 0  # both branches of the rule were exercised
+    kw = dict(n=2, seed=1, noise=noise, remedy=Remedy("lockout", 60.0))
+    q, kq = run(plant, 2e4, STORE_SYNC, **kw)
+    d, kd = run(plant, 2e4, STORE_SYNC, kernel="dense", **kw)
+    assert (kq, kd) == ("queue", "dense")
+    assert len(q.events) == len(d.events)
+    for col in ("trajectory", "j", "case", "valve"):
+        np.testing.assert_array_equal(q.events[col], d.events[col])
+    np.testing.assert_allclose(q.events["t"], d.events["t"], rtol=1e-12, atol=1e-8)
+    for res in (q, d):
+        deferred, forced = check_lockout(res.events, plant, 60.0, 1.0,
+                                         eps=0.0 if noise is None else 0.2)
+        assert deferred > 20 and forced > 0  # both branches of the rule were exercised
 
 
 def test_lockout_deferred_valves_free_at_once_open_one_at_a_time():
     plant = refsync.preset("paper", n_cases=3)
     level = 10.0
-    res, _ = run(plant, 400.0, [2.5, 2.5, 2.5, 0.068], remedy=Remedy("lockout", level, 5.0))
+    for kernel in ("auto", "dense"):
+        res, _ = run(plant, 400.0, [2.5, 2.5, 2.5, 0.068], kernel=kernel,
+                     remedy=Remedy("lockout", level, 5.0))
+        check_chain(res, plant, level)
+
+
+def check_chain(res, plant, level):
     op = res.events[res.events["valve"] == 1]
     first = op.iloc[:3]
     # All three reach T_u together: case 1 opens, then 2 and 3, each level seconds later.
@@ -211,14 +225,15 @@ def test_lockout_kernel_against_reference(name, init, t_end, level):
     assert deferred + forced > 0
 
 
-def test_lockout_with_noise_and_chunked_runs_resume():
+@pytest.mark.parametrize("kernel", ["auto", "dense"])
+def test_lockout_with_noise_and_chunked_runs_resume(kernel):
     plant = refsync.preset("store")
     kw = dict(n=2, seed=4, noise=NoiseSpec(epsilon=0.2), remedy=Remedy("lockout", 45.0))
-    a, _ = run(plant, 1e4, STORE_SYNC, **kw)
+    a, _ = run(plant, 1e4, STORE_SYNC, kernel=kernel, **kw)
     old = S.EVENTS_PER_CALL
     S.EVENTS_PER_CALL = 64  # flushes the buffers often: the waiting state must survive
     try:
-        b, _ = run(plant, 1e4, STORE_SYNC, **kw)
+        b, _ = run(plant, 1e4, STORE_SYNC, kernel=kernel, **kw)
     finally:
         S.EVENTS_PER_CALL = old
     # (a resumed call re-sums the open valves' pressure steps: rounding differs, not events)

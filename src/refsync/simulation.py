@@ -31,8 +31,7 @@ BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~
 # exact method with the distance clock, and for the exact method without noise (eps = 0 for
 # every case: the clock does not matter, and every clock then gives bit-identical events);
 # the dense kernel (kernels/ensemble.py) otherwise. "dense" forces the dense kernel (tests
-# compare the two). The lockout remedy runs on the dense kernel (the queue kernel does not
-# implement it); dither runs on both.
+# compare the two). Both remedies (dither, lockout) run on both kernels.
 KERNEL = "auto"
 
 
@@ -41,7 +40,7 @@ LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its co
 
 def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
                       remedy: Remedy | None = None) -> bool:
-    if KERNEL == "dense" or (remedy is not None and remedy.kind == "lockout"):
+    if KERNEL == "dense":
         return False
     if has_rack and not QUEUE_RACK:
         return False

@@ -39,7 +39,10 @@ Simultaneous switchings (times within the dense kernel's tie tolerance switch at
 in case order), the draw order (one draw per case at the start, then one per switching in
 case order within a tie), sample recording, buffer limits and Zeno detection follow the
 dense kernel. The dither remedy shifts a case's levels by its band offset (drawn at each
-cut-out, before the noise draw, as in the dense kernel); lockout runs on the dense kernel.
+cut-out, before the noise draw, as in the dense kernel). Lockout: a closed valve locked out at
+its cut-in goes back into the closed heap keyed by the earlier of its free time and its
+overshoot time (both independent of P: closed forms); a free time that has moved on (another
+valve opened meanwhile) is met by deferring again when it comes.
 """
 import math
 
@@ -48,11 +51,13 @@ from numba import njit, prange
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
-                       record_event, samples_before)
+                       lock_free_time, lock_is_free, lock_record_opening, record_event,
+                       samples_before)
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
-                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REMEDY,
-                     NOISE_BAND, NOISE_LEV, RACK_CASE, REM_DITHER,
+                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REM_OVER,
+                     CTRL_REMEDY, NOISE_BAND, NOISE_LEV, NOISE_WAIT, RACK_CASE, REM_DITHER,
+                     REM_LOCKOUT,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
                      STAGE_ALPHA, STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
@@ -142,6 +147,17 @@ def _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Ynow, group, Pc, a, 
 
 
 @njit(cache=True)
+def _lock_defer(q, T, t_now, tc, free, over, a, b, Tu, wait):
+    """Lockout: case q (closed, at temperature T now) waits; its relative opening time: the
+    free time or the closed-flow crossing of T_u + over, whichever comes first (NOISE_WAIT 2
+    when the overshoot comes first: that opening is forced, 1 otherwise)."""
+    s_over = closed_cross_up(T, a[q], b[q], Tu[q] + over)
+    s_free = (free - t_now) - tc
+    wait[q] = 2.0 if s_over <= s_free else 1.0
+    return min(s_over, s_free)
+
+
+@njit(cache=True)
 def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
                   clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
                   sm_count, qstats):
@@ -176,6 +192,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     lev = noise[r, NOISE_LEV]
     band = noise[r, NOISE_BAND]  # dither's band offsets (0 without the remedy)
     dither = control[CTRL_REMEDY] == REM_DITHER
+    lockout = control[CTRL_REMEDY] == REM_LOCKOUT
+    rem_level = control[CTRL_REM_LEVEL]
+    wait = noise[r, NOISE_WAIT]  # lockout: 0 not waiting, 1 until free, 2 until the overshoot
     N = valve.shape[1]
     G = kg.shape[0]
     xr = x[r]
@@ -250,6 +269,11 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 actpos[gq] = nact
                 nact += 1
             nog[gq] += 1
+        elif lockout and wait[q] != 0.0:
+            scr[q] = _lock_defer(q, Tr[q], t_now, 0.0,
+                                 lock_free_time(q, clock_state[r], counts[r], rem_level),
+                                 control[CTRL_REM_OVER], a, b, Tu, wait)
+            nc = heap_push(ck, ci, nc, t_now + scr[q], q)
         else:
             scr[q] = closed_cross_up(Tr[q], a[q], b[q], Lv[q])
             nc = heap_push(ck, ci, nc, t_now + scr[q], q)
@@ -533,7 +557,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         else:
             for p in range(ncand):
                 q = cand[p]
-                if sx[q] == step and step > 0.0:
+                if sx[q] == step and step > 0.0 and wait[q] == 0.0:
                     xs[q] = Lv[q]  # it switches at its own exact level crossing
                 else:
                     xs[q] = _case_temp(q, t_now, tc, step, Vr, tref, cref, Tref, Yref, Y, group,
@@ -550,9 +574,24 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             if record_events:
                 record_event(r, t_now, counts[r, CNT_J], RACK_CASE, 1 if rack_dir > 0 else 0,
                              stage, xs, Pn, record_states, ev_real, ev_int, ev_count)
+        nsw = 0
         for p in range(ncand):
             q = cand[p]
             gq = group[q]
+            if lockout and not Vr[q]:
+                free = lock_free_time(q, clock_state[r], counts[r], rem_level)
+                if wait[q] != 2.0 and not lock_is_free(t_now + tc, free):
+                    # Locked out at its cut-in (no jump): back into the heap until it may open.
+                    tref[q] = t_now
+                    cref[q] = tc
+                    Tref[q] = xs[q]
+                    scr[q] = _lock_defer(q, xs[q], t_now, tc, free, control[CTRL_REM_OVER], a,
+                                         b, Tu, wait)
+                    nc = heap_push(ck, ci, nc, t_now + (tc + scr[q]), q)
+                    continue
+                wait[q] = 0.0
+                lock_record_opening(q, t_now + tc, clock_state[r], counts[r])  # the clock
+            nsw += 1
             Vr[q] = 1 - Vr[q]
             msum += m[q] if Vr[q] else -m[q]
             counts[r, CNT_J] += 1
@@ -599,8 +638,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             if Vr[q]:
                 no = heap_push(okk, oi, no, lbv[q], q)
         nref = 0
-        ev_since_reset += ncand
-        qstats[r, 2] += ncand
+        ev_since_reset += nsw
+        qstats[r, 2] += nsw
         qstats[r, 3] += no
 
     # Write the lazily held states back at t_now.
