@@ -375,7 +375,9 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         t_now = clock_state[r, CLK_T]
         for q in range(N):
             direction = -1.0 if Vr[q] else 1.0
-            thr = (cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]) + band[q]
+            thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
+            if dither:
+                thr += band[q]
             eq = cs[q, CASE_EPS]
             if lockout and wait[q] != 0.0:
                 # Waiting after its cut-in: it opens when free, or at T_u + max_overshoot.

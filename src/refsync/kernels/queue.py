@@ -557,7 +557,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         else:
             for p in range(ncand):
                 q = cand[p]
-                if sx[q] == step and step > 0.0 and wait[q] == 0.0:
+                if sx[q] == step and step > 0.0 and not (lockout and wait[q] != 0.0):
                     xs[q] = Lv[q]  # it switches at its own exact level crossing
                 else:
                     xs[q] = _case_temp(q, t_now, tc, step, Vr, tref, cref, Tref, Yref, Y, group,
@@ -599,7 +599,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 band[q] = control[CTRL_REM_LEVEL] * (2.0 * uniform01(rng[r]) - 1.0)
             U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, eps[q], rng[r])
             lev[q] = U
-            Lv[q] = _level(q, Vr[q], Tl, Tu, eps, U) + band[q]
+            Lv[q] = _level(q, Vr[q], Tl, Tu, eps, U)
+            if dither:
+                Lv[q] += band[q]
             tref[q] = t_now
             cref[q] = tc
             Tref[q] = xs[q]
