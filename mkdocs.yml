@@ -74,6 +74,7 @@ nav:
       - Measuring synchronization: synchronization.md
       - The compressor rack and its costs: compressor.md
       - "Designing de-synchronization: refsync design": design.md
+      - "Remedies in the kernels: dither and lockout": remedies.md
       - Sweeps: sweeps.md
       - Performance: performance.md
       - Errors: errors.md

@@ -38,7 +38,7 @@ REMEDY_CODE = {"dither": REM_DITHER, "lockout": REM_LOCKOUT}  # REM_NONE: no rem
 class Remedy:
     """A remedy and its level.
 
-    Parameters
+    Attributes
     ----------
     kind : ``"dither"`` (level: half-width of the band offsets, degrees C) or ``"lockout"``
         (level: the least time between two valve openings, s).
