@@ -25,7 +25,7 @@ _LAZY = {
     "preset": "model.presets", "PRESETS": "model.presets", "load_config": "model.config",
     "PhysicalParameters": "model.physical", "derive_coefficients": "model.physical",
     "NoiseSpec": "noise.thickening", "CLOCKS": "noise.thickening", "METHODS": "noise.thickening",
-    "simulate": "simulation", "find_orbit": "analysis.orbit",
+    "simulate": "simulation", "find_orbit": "analysis.orbit", "Remedy": "model.remedies",
 }
 
 
@@ -47,5 +47,5 @@ __all__ = [
     "__version__", "RefsyncError", "InputError", "ZenoError",
     "CaseParameters", "Plant", "preset", "PRESETS", "load_config",
     "PhysicalParameters", "derive_coefficients", "NoiseSpec", "CLOCKS", "METHODS",
-    "simulate", "find_orbit",
+    "simulate", "find_orbit", "Remedy",
 ]

@@ -11,7 +11,7 @@ from .common import echo_json, horizon, make_noise, plant_options, progress_want
 @plant_options
 @click.option("--strategy", "strategies", multiple=True, metavar="NAME=LO:HI:COUNT",
               help=f"A remedy and COUNT evenly spaced levels from LO to HI (repeatable). NAME: "
-                   f"{', '.join(STRATEGIES)} (dither and lockout are not available yet).")
+                   f"{', '.join(STRATEGIES)}.")
 @click.option("--target", "targets", multiple=True, metavar="COND",
               help="A condition every recommended setting meets, e.g. 'f<=0.5', 'chi<=0.5', "
                    "'starts_per_day<=120' (repeatable; <=, <, >=, >).")
@@ -57,9 +57,9 @@ from .common import echo_json, horizon, make_noise, plant_options, progress_want
 def command(plant, strategies, targets, cost, metric, epsilon, clock, method, dt, n, t_end,
             burn_in, seed, init, threads, out, overwrite, store, scheduler, workers, chunk,
             as_json):
-    """Compare remedies against synchronization (deliberate noise, staggered bands) on one
-    plant: for each setting, the synchronization measure and the costs with 95 % intervals,
-    and the least-cost setting that meets every --target."""
+    """Compare remedies against synchronization (deliberate noise, staggered bands, dithered
+    bands, an opening lockout) on one plant: for each setting, the synchronization measure and
+    the costs with 95 % intervals, and the least-cost setting that meets every --target."""
     from ..analysis.design import run_design
     from ..analysis.design_report import check_outputs, write_design
     if not strategies:
