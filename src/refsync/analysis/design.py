@@ -427,27 +427,10 @@ def parse_target(text: str, allowed, source: str = "--target", aliases=None) -> 
 # -- intervals ---------------------------------------------------------------------------------
 def mean_interval(values, lower=None, upper=None, confidence: float = CONFIDENCE):
     """(mean, low, high) of i.i.d. per-trajectory values (NaN ignored): the Student-t interval
-    mean +- t_{(1+c)/2, n-1} s / sqrt(n), clipped to [lower, upper]; [mean, mean] when all
-    values agree; NaN bounds with fewer than 2 values (as
-    :func:`refsync.analysis.prevalence.confidence_interval`)."""
-    from scipy import stats
-    x = np.asarray(values, dtype=float)
-    x = x[np.isfinite(x)]
-    if len(x) == 0:
-        return math.nan, math.nan, math.nan
-    mean = float(np.mean(x))
-    if len(x) < 2:
-        return mean, math.nan, math.nan
-    if np.all(x == x[0]):
-        return mean, mean, mean
-    half = float(stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1)
-                 / math.sqrt(len(x)))
-    lo, hi = mean - half, mean + half
-    if lower is not None:
-        lo = max(lo, lower)
-    if upper is not None:
-        hi = min(hi, upper)
-    return mean, lo, hi
+    of :func:`refsync.analysis.prevalence.confidence_interval`, clipped to [lower, upper]
+    (None: no clip; temperatures can be negative)."""
+    from .prevalence import confidence_interval
+    return confidence_interval(values, "t", confidence, upper=upper, lower=lower)
 
 
 # -- one row ------------------------------------------------------------------------------------

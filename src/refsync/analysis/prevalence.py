@@ -152,9 +152,11 @@ class PrevalenceResult:
 
 
 def confidence_interval(values, method: str = "t", confidence: float = 0.95,
-                        upper: float | None = 1.0, seed: int = 0) -> tuple[float, float, float]:
+                        upper: float | None = 1.0, seed: int = 0,
+                        lower: float | None = 0.0) -> tuple[float, float, float]:
     """(mean, low, high) of i.i.d. per-trajectory values (NaN ignored); see the module
-    docstring. ``upper`` clips the interval above (None: no upper clip); 0 clips below."""
+    docstring. ``upper`` and ``lower`` clip the interval (None: no clip; by default a share's
+    [0, 1])."""
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
     if len(x) == 0:
@@ -176,10 +178,11 @@ def confidence_interval(values, method: str = "t", confidence: float = 0.95,
                               n_resamples=9999, random_state=np.random.default_rng(seed))
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if not (math.isfinite(lo) and math.isfinite(hi)):
-            return confidence_interval(x, "t", confidence, upper)
+            return confidence_interval(x, "t", confidence, upper, lower=lower)
     else:
         v.choice(method, "argument ci_method", CI_METHODS)
-    lo = max(lo, 0.0)
+    if lower is not None:
+        lo = max(lo, lower)
     if upper is not None:
         hi = min(hi, upper)
     return mean, float(lo), float(hi)
