@@ -22,6 +22,12 @@ SCENARIOS = {
                          [1.0, 3.0, 0.5]),
     "paper_arc_dense": ("paper", None, 0.2, "arclength", "exact", None, "auto", 2, 800.0,
                         [1.0, 3.0, 0.5]),
+    # Longer runs (a few hundred events) of the time and arclength clocks, stored with the
+    # code of main at e3f2e00 (adaptive quadrature) by tests/data/make_clock_expected.py.
+    "paper_time_long": ("paper", None, 0.1, "time", "exact", None, "auto", 2, 1.2e4,
+                        [1.0, 3.0, 0.5]),
+    "paper_arc_long": ("paper", None, 0.1, "arclength", "exact", None, "auto", 2, 1.2e4,
+                       [1.0, 3.0, 0.5]),
     "paper_sampled": ("paper", None, 0.2, "time", "sampled", 1.0, "auto", 2, 1500.0,
                       [1.0, 3.0, 0.5]),
     "physical_dist_queue": ("physical", None, 0.1, "distance", "exact", None, "auto", 2,
@@ -31,6 +37,8 @@ SCENARIOS = {
     "physical10_dist_dense": ("physical", 10, 0.1, "distance", "exact", None, "dense", 2,
                               2000.0, None),
 }
+
+LONG_SCENARIOS = ("paper_time_long", "paper_arc_long")
 
 
 def run_scenario(name):

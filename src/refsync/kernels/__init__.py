@@ -1,4 +1,4 @@
-"""Compiled kernels (numba) on plain arrays: closed-form flows, crossings, quadrature, the
+"""Compiled kernels (numba) on plain arrays: closed-form flows, crossings, the integrated hazard of the noise clocks, the
 ensemble simulation loop, the curve intensity, and a counter-free per-trajectory random stream.
 
 Developer note
@@ -16,8 +16,9 @@ kernel and wrap its output arrays in result objects. Modules:
     The event-queue simulation kernel (cost per event independent of N) and its binary heaps.
 ``rng``
     xoshiro256** streams, one uint64[4] state per trajectory.
-``quadrature``
-    Gauss-Kronrod (7-15) nodes and weights for the integrated hazard of the noise clocks.
+``hazard``
+    The integrated hazard of the ``time`` and ``arclength`` clocks on a window of a mode
+    (closed form, or product integration on Chebyshev pieces) and its inverse.
 ``intensity``
     The curve-intensity estimators E[Z(A_i, I)] (exact crossings and quadrature per cell, the
     paper's sample counting, dense evaluation of a trajectory) of

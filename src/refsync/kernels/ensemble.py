@@ -36,8 +36,8 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      EVI_VALVE, NOISE_AUX, NOISE_LAM, NOISE_LEV, OPT_CLOCK, OPT_METHOD,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RACK_CASE, RUN_DT, RUN_SAMPLE_DT,
                      RUN_T0, RUN_T_END, STAGE_ALPHA, STAGE_BETA)
-from .quadrature import WG, WGK, XGK
-from .rack import m_cross, m_open_critical, m_pressure, m_temp, mode_coeffs, rack_next
+from .hazard import HZ_COLS, clock_candidate, hazard_cum
+from .rack import m_cross, m_pressure, m_temp, mode_coeffs, rack_next
 from .rng import exponential, uniform01
 
 INF = math.inf
@@ -80,170 +80,6 @@ def _case_cross(cs, q, T0, valve, A, B, alpha, L, direction, s_lo):
 def _case_rate(cs, q, T, valve, P):
     return rate(T, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
                 cs[q, CASE_F], P)
-
-
-@njit(cache=True)
-def _speed(s, Tr, Vr, cs, A, B, alpha):
-    """|dx/dt| at relative time s (arc length per second in (T_1, ..., T_N, P) space)."""
-    P = m_pressure(A, B, alpha, s)
-    if alpha == 0.0:
-        acc = A * A
-    else:
-        acc = (-alpha * (P - A)) ** 2
-    for q in range(Tr.shape[0]):
-        Tq = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, s)
-        acc += _case_rate(cs, q, Tq, Vr[q], P) ** 2
-    return math.sqrt(acc)
-
-
-@njit(cache=True)
-def _intensity_rounding(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """(h(u_i) d(clock)/ds, its rounding error). Near the forced point u = eps the gap eps - u
-    is a difference of nearly equal numbers, so the integrand carries a relative error of about
-    2.2e-16 (|T| + |thr| + eps) / gap: no quadrature can resolve it below that."""
-    Ti = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s)
-    u = direction * (Ti - thr)
-    if u < -eps:
-        return 0.0, 0.0
-    gap = eps - u
-    if gap <= 0.0:
-        return INF, INF
-    w = 1.0 / gap
-    if clock == CLOCK_ARCLENGTH:
-        w *= _speed(s, Tr, Vr, cs, A, B, alpha)
-    return w, w * 2.2e-16 * (abs(Ti) + abs(thr) + eps) / gap
-
-
-@njit(cache=True)
-def _intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """h(u_i(x(s))) times d(clock)/ds for case i, at relative time s."""
-    return _intensity_rounding(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)[0]
-
-
-@njit(cache=True)
-def _gk15(i, lo, hi, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """(integral, error estimate, rounding floor) of the intensity on [lo, hi], Kronrod 15."""
-    c = 0.5 * (lo + hi)
-    hw = 0.5 * (hi - lo)
-    fc, rc = _intensity_rounding(i, c, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-    rk = fc * WGK[7]
-    rg = fc * WG[3]
-    rr = rc * WGK[7]
-    for q in range(7):
-        x = hw * XGK[q]
-        f1, r1 = _intensity_rounding(i, c - x, clock, Tr, Vr, cs, thr, direction, eps, A, B,
-                                     alpha)
-        f2, r2 = _intensity_rounding(i, c + x, clock, Tr, Vr, cs, thr, direction, eps, A, B,
-                                     alpha)
-        rk += WGK[q] * (f1 + f2)
-        rr += WGK[q] * (r1 + r2)
-        if q % 2 == 1:
-            rg += WG[q // 2] * (f1 + f2)
-    return rk * hw, abs((rk - rg) * hw), rr * hw
-
-
-@njit(cache=True)
-def integrate_intensity(i, lo, hi, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """int_lo^hi h(u_i) d(clock), adaptive GK15 to about 1e-13 relative."""
-    if not hi > lo:
-        return 0.0
-    stack_lo = np.empty(200)
-    stack_hi = np.empty(200)
-    n = 1
-    stack_lo[0] = lo
-    stack_hi[0] = hi
-    total = 0.0
-    while n > 0:
-        n -= 1
-        x0 = stack_lo[n]
-        x1 = stack_hi[n]
-        val, err, floor = _gk15(i, x0, x1, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-        # Accept at the requested accuracy, or once the error estimate is at the integrand's
-        # own rounding level (refining further only chases rounding noise near u = eps).
-        if (err <= 1e-14 + 1e-13 * abs(val) or err <= 50.0 * floor or n >= 198
-                or (x1 - x0) <= 1e-14 * (1.0 + abs(x1))):
-            total += val
-        else:
-            m = 0.5 * (x0 + x1)
-            stack_lo[n] = x0
-            stack_hi[n] = m
-            stack_lo[n + 1] = m
-            stack_hi[n + 1] = x1
-            n += 2
-    return total
-
-
-@njit(cache=True)
-def _clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """Relative window [s_in, s_out] of the current mode during which case i's trajectory lies
-    in the eps-neighbourhood of its active facet, and whether it ends by the forced switch
-    (u = eps) rather than by leaving the neighbourhood. s_in = inf if it never enters."""
-    L_in = thr - direction * eps
-    L_force = thr + direction * eps
-    s_in = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, direction, 0.0)
-    if s_in == INF:
-        return INF, INF, False
-    s_force = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_force, direction, s_in)
-    s_exit = INF
-    if Vr[i]:
-        # Only the open flow can turn back (it has at most one critical point).
-        s_star = m_open_critical(Tr[i], cs[i, CASE_K], cs[i, CASE_G], cs[i, CASE_F], A, B,
-                                 alpha)
-        T_in = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s_in)
-        P_in = m_pressure(A, B, alpha, s_in)
-        u_rate = direction * _case_rate(cs, i, T_in, Vr[i], P_in)
-        if s_star > s_in and u_rate >= 0.0:
-            s_exit = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, -direction, s_star)
-        elif u_rate < 0.0:
-            s_exit = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, -direction, s_in)
-    if s_exit < s_force:
-        return s_in, s_exit, False
-    return s_in, s_force, True
-
-
-@njit(cache=True)
-def _clock_candidate(i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """Relative time at which lam_i + int h d(clock) reaches E_i in this mode (inf if not),
-    with the window (s_in, s_out) of the neighbourhood."""
-    s_in, s_out, forced = _clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-    if s_in == INF:
-        return INF, s_in, s_out, INF
-    need = E_i - lam_i
-    if need <= 0.0:
-        return s_in, s_in, s_out, INF
-    if not forced:
-        total = integrate_intensity(i, s_in, s_out, clock, Tr, Vr, cs, thr, direction, eps,
-                                    A, B, alpha)
-        if total < need:
-            # The trajectory may re-enter the neighbourhood later in this mode: stop there.
-            s_re = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps,
-                               direction, s_out)
-            return INF, s_in, s_out, s_re
-    # Root of F(s) = int_{s_in}^s w - need on [s_in, s_out); F increases, F(s_out) > 0
-    # (infinite at a forced end). Safeguarded Newton, F' = w, F evaluated from the last point
-    # below the root.
-    lo = s_in
-    F_lo = -need
-    hi = s_out
-    x = lo
-    for _ in range(200):
-        w = _intensity(i, x, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-        F_x = F_lo + integrate_intensity(i, lo, x, clock, Tr, Vr, cs, thr, direction, eps,
-                                         A, B, alpha) if x > lo else F_lo
-        if abs(F_x) <= 1e-13 * (1.0 + need):
-            return x, s_in, s_out, INF
-        if F_x < 0.0:
-            lo = x
-            F_lo = F_x
-        else:
-            hi = x
-        if hi - lo <= 4e-16 * hi:
-            return hi, s_in, s_out, INF
-        xn = x - F_x / w if (w > 0.0 and w < INF) else 0.5 * (lo + hi)
-        if not (lo < xn < hi):
-            xn = 0.5 * (lo + hi)
-        x = xn
-    return hi, s_in, s_out, INF
 
 
 @njit(cache=True)
@@ -322,6 +158,7 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     lev = noise[r, NOISE_LEV]
     lam = noise[r, NOISE_LAM]
     cand = np.empty(N)
+    hz = np.empty((N, HZ_COLS))  # per case: Lambda on its window (kernels/hazard.py)
     win_in = np.empty(N)
     win_out = np.empty(N)
     ev_cap = ev_real.shape[1]
@@ -349,8 +186,9 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 cand[q] = _case_cross(cs, q, Tr[q], Vr[q], A, B, alpha, L, direction, 0.0)
                 win_in[q] = INF
             else:
-                cand[q], win_in[q], win_out[q], s_re = _clock_candidate(
-                    q, lam[q], lev[q], clock, Tr, Vr, cs, thr, direction, eq, A, B, alpha)
+                cand[q], win_in[q], win_out[q], s_re = clock_candidate(
+                    hz[q], q, lam[q], lev[q], clock, Tr, Vr, cs, thr, direction, eq, A, B,
+                    alpha)
                 if s_re < s_brk:
                     s_brk = s_re
             if cand[q] < s_min:
@@ -385,11 +223,7 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         if clock != CLOCK_DISTANCE:
             for q in range(N):
                 if cs[q, CASE_EPS] > 0.0 and win_in[q] < step:
-                    direction = -1.0 if Vr[q] else 1.0
-                    thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
-                    lam[q] += integrate_intensity(q, win_in[q], min(win_out[q], step), clock,
-                                                  Tr, Vr, cs, thr, direction, cs[q, CASE_EPS],
-                                                  A, B, alpha)
+                    lam[q] += hazard_cum(hz[q], min(win_out[q], step))
         # Advance the continuous state in closed form.
         for q in range(N):
             Tr[q] = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, step)

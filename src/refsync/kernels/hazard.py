@@ -1,0 +1,505 @@
+"""The integrated hazard of the ``time`` and ``arclength`` clocks along the closed-form flows,
+at a fixed cost per window (issue 12).
+
+For case i in the current mode, the trajectory spends a window [s_in, s_out] of the mode in
+the eps-neighbourhood of its active facet (:func:`clock_window`), and there the clock's
+intensity is
+
+    w(s) = c(s) / gap(s),   gap(s) = eps - u_i(s),   c = 1 (time) or |dx/ds| (arclength).
+
+The window ends either by leaving the neighbourhood or at the forced point s_f (gap = 0),
+where w has a simple pole. :func:`hazard_build` represents the cumulative hazard
+Lambda(s) = int_{s_in}^s w on the window once, and :func:`hazard_cum` / :func:`hazard_solve`
+evaluate and invert it (the root finder works on this explicit function: no quadrature is run
+at its steps):
+
+* **Closed valve, time clock: closed form.** T(s) = b/a + (T(s_in) - b/a) e^{-a (s - s_in)},
+  so with C = b/a - T_u - eps > 0 and g0 = gap(s_in),
+  ``Lambda(s) = -log1p(-C expm1(a (s - s_in)) / g0) / (a C)`` and the switching time solves
+  it in closed form: ``s - s_in = log1p(g0 (-expm1(-a C need)) / C) / a``.
+* **Otherwise: product integration on Chebyshev pieces.** On a piece [s_a, s_b] that does not
+  end at the pole, w is smooth and is interpolated at NCH Chebyshev points (first kind); on
+  the piece ending at s_f the pole is split off analytically:
+  H(s) = w(s) (s_f - s) is smooth with H(s_f) = c(s_f) / u'(s_f), and
+
+      int_{s_a}^{s} w = H(s_f) log((s_f - s_a) / (s_f - s)) + int_{s_a}^{s} D,
+      D(r) = (H(r) - H(s_f)) / (s_f - r)   (smooth: a divided difference of H),
+
+  with D interpolated instead. The interpolant's antiderivative is a Chebyshev series
+  (exact integration of the polynomial), so Lambda is a log plus a Chebyshev sum, evaluated
+  by Clenshaw's recurrence. **Error bound:** for a function analytic in the Bernstein
+  ellipse E_rho of the piece, the interpolation error is at most 4 M rho^-n / (rho - 1), and
+  the coefficients a_k decay like rho^-k. A piece is accepted when its last two coefficients
+  |a_{n-2}| + |a_{n-1}| are at most TAIL_TOL (2e-14) times the function's scale on the piece
+  (first with 8 points, then 16); since the tail is then bounded by a geometric series of
+  ratio rho^-1 <= (|a_{n-1}| / |a_{n-2}|)-ish, the uniform error of the smooth factor is a
+  few times TAIL_TOL relative, and so the relative error of Lambda (whose integrand is that
+  factor times a positive singular weight) is of the same order. Pieces that fail are
+  halved (at most MAX_PIECES pieces per window, built once per window and mode).
+  ``tests/test_hazard.py`` compares Lambda with mpmath at 30 digits on random windows and
+  asserts a relative error below 1e-12.
+
+Cost per window and mode: 8 or 16 evaluations of the closed-form flow (times N for the
+arclength speed) and an O(n^2) cosine transform; then each evaluation of Lambda is O(n).
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from .flows import rate
+from .layout import CASE_A, CASE_B, CASE_F, CASE_G, CASE_K
+from .rack import m_cross, m_open_critical, m_pressure, m_temp
+
+INF = math.inf
+CLOCK_ARCLENGTH, CLOCK_TIME = 1, 2
+TAIL_TOL = 2e-14
+MAX_PIECES = 8
+NCH = 16  # the largest number of Chebyshev points per piece
+# Row layout of one case's hazard workspace (float64 [HZ_COLS]).
+HZ_KIND, HZ_S_IN, HZ_S_OUT, HZ_FORCED, HZ_NP, HZ_G0, HZ_C, HZ_RATE, HZ_CUT = range(9)
+HZ_HEAD = 9
+PIECE_SA, PIECE_SB, PIECE_SING, PIECE_HF, PIECE_CUM0, PIECE_N = range(6)
+PIECE_COEF = 6
+PIECE_COLS = PIECE_COEF + NCH + 1
+HZ_COLS = HZ_HEAD + MAX_PIECES * PIECE_COLS
+KIND_NONE, KIND_CLOSED_TIME, KIND_CHEB = 0, 1, 2
+
+
+def _cos_table(n):
+    j = np.arange(n)
+    nodes = np.cos(np.pi * (j + 0.5) / n)
+    k = np.arange(n)[:, None]
+    return nodes, np.cos(np.pi * k * (j[None, :] + 0.5) / n)
+
+
+NODES8, COS8 = _cos_table(8)
+NODES16, COS16 = _cos_table(16)
+
+
+@njit(cache=True)
+def _case_temp(cs, q, T0, valve, A, B, alpha, s):
+    return m_temp(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
+                  cs[q, CASE_F], A, B, alpha, s)
+
+
+@njit(cache=True)
+def _case_rate(cs, q, T, valve, P):
+    return rate(T, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
+                cs[q, CASE_F], P)
+
+
+@njit(cache=True)
+def _case_cross(cs, q, T0, valve, A, B, alpha, L, direction, s_lo):
+    return m_cross(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
+                   cs[q, CASE_F], A, B, alpha, L, direction, s_lo)
+
+
+@njit(cache=True)
+def clock_speed(s, Tr, Vr, cs, A, B, alpha):
+    """|dx/dt| at relative time s (arc length per second in (T_1, ..., T_N, P) space)."""
+    P = m_pressure(A, B, alpha, s)
+    if alpha == 0.0:
+        acc = A * A
+    else:
+        acc = (-alpha * (P - A)) ** 2
+    for q in range(Tr.shape[0]):
+        Tq = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, s)
+        acc += _case_rate(cs, q, Tq, Vr[q], P) ** 2
+    return math.sqrt(acc)
+
+
+@njit(cache=True)
+def clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """Relative window [s_in, s_out] of the current mode during which case i's trajectory lies
+    in the eps-neighbourhood of its active facet, and whether it ends by the forced switch
+    (u = eps) rather than by leaving the neighbourhood. s_in = inf if it never enters."""
+    L_in = thr - direction * eps
+    L_force = thr + direction * eps
+    s_in = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, direction, 0.0)
+    if s_in == INF:
+        return INF, INF, False
+    s_force = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_force, direction, s_in)
+    s_exit = INF
+    if Vr[i]:
+        # Only the open flow can turn back (it has at most one critical point).
+        s_star = m_open_critical(Tr[i], cs[i, CASE_K], cs[i, CASE_G], cs[i, CASE_F], A, B,
+                                 alpha)
+        T_in = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s_in)
+        P_in = m_pressure(A, B, alpha, s_in)
+        u_rate = direction * _case_rate(cs, i, T_in, Vr[i], P_in)
+        if s_star > s_in and u_rate >= 0.0:
+            s_exit = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, -direction, s_star)
+        elif u_rate < 0.0:
+            s_exit = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, -direction, s_in)
+    if s_exit < s_force:
+        return s_in, s_exit, False
+    return s_in, s_force, True
+
+
+@njit(cache=True)
+def intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """w(s) = h(u_i(x(s))) times d(clock)/ds for case i at relative time s (1/s)."""
+    Ti = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s)
+    u = direction * (Ti - thr)
+    if u < -eps:
+        return 0.0
+    gap = eps - u
+    if gap <= 0.0:
+        return INF
+    w = 1.0 / gap
+    if clock == CLOCK_ARCLENGTH:
+        w *= clock_speed(s, Tr, Vr, cs, A, B, alpha)
+    return w
+
+
+@njit(cache=True)
+def _smooth_factor(i, s, s_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """H(s) = w(s) (s_f - s) on a piece ending at the pole s_f (gap clipped at 0 from below:
+    the window lies inside the neighbourhood)."""
+    Ti = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s)
+    gap = eps - direction * (Ti - thr)
+    c = 1.0
+    if clock == CLOCK_ARCLENGTH:
+        c = clock_speed(s, Tr, Vr, cs, A, B, alpha)
+    if gap <= 0.0:
+        return INF
+    return c * (s_f - s) / gap
+
+
+@njit(cache=True)
+def _pole_residue(i, s_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """H(s_f) = c(s_f) / u'(s_f): the limit of w (s_f - s) at the forced point."""
+    T_f = thr + direction * eps
+    P_f = m_pressure(A, B, alpha, s_f)
+    du = direction * _case_rate(cs, i, T_f, Vr[i], P_f)
+    c = 1.0
+    if clock == CLOCK_ARCLENGTH:
+        c = clock_speed(s_f, Tr, Vr, cs, A, B, alpha)
+    if not du > 0.0:
+        return INF
+    return c / du
+
+
+@njit(cache=True)
+def _fit(row, base, n, i, s_a, s_b, sing, H_f, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+         alpha):
+    """Chebyshev coefficients (n points) of the smooth function of the piece into
+    row[base + PIECE_COEF:] (temporarily as the function's coefficients); returns
+    (tail, scale) for the acceptance test, or (inf, 0) if a value is not finite."""
+    nodes = NODES8 if n == 8 else NODES16
+    ctab = COS8 if n == 8 else COS16
+    c = 0.5 * (s_a + s_b)
+    h = 0.5 * (s_b - s_a)
+    vals = np.empty(NCH)
+    scale = abs(H_f) if sing else 0.0
+    for j in range(n):
+        s = c + h * nodes[j]
+        if sing:
+            Hs = _smooth_factor(i, s, s_b, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+            v = (Hs - H_f) / (s_b - s)
+            sc = abs(Hs)
+        else:
+            v = intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+            sc = abs(v)
+        if not (abs(v) < INF):
+            return INF, 0.0
+        vals[j] = v
+        if sing:
+            sc = max(sc, abs(v) * h)  # D's contribution to the integral over the piece
+        if sc > scale:
+            scale = sc
+    for k in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += vals[j] * ctab[k, j]
+        row[base + PIECE_COEF + k] = acc * (1.0 if k == 0 else 2.0) / n
+    tail = abs(row[base + PIECE_COEF + n - 1]) + abs(row[base + PIECE_COEF + n - 2])
+    if sing:
+        tail *= h  # compare D's coefficients by their contribution to the integral
+    return tail, scale
+
+
+@njit(cache=True)
+def _integrate_coeffs(row, base, n, h):
+    """Replace the n coefficients a_k by the n + 1 coefficients of the antiderivative (times
+    the half-width h), zero at the piece's left end."""
+    o = base + PIECE_COEF
+    a = np.zeros(NCH + 2)
+    for k in range(n):
+        a[k] = row[o + k]
+    Acoef = np.zeros(NCH + 1)
+    Acoef[1] = a[0] - 0.5 * a[2]
+    for k in range(2, n + 1):
+        Acoef[k] = (a[k - 1] - a[k + 1]) / (2.0 * k)
+    s0 = 0.0
+    sign = -1.0
+    for k in range(1, n + 1):
+        s0 += sign * Acoef[k]
+        sign = -sign
+    Acoef[0] = -s0
+    for k in range(n + 1):
+        row[o + k] = h * Acoef[k]
+
+
+@njit(cache=True)
+def _clenshaw(row, o, m, t):
+    """sum_{k < m} row[o + k] T_k(t)."""
+    b1 = 0.0
+    b2 = 0.0
+    for k in range(m - 1, 0, -1):
+        b0 = 2.0 * t * b1 - b2 + row[o + k]
+        b2 = b1
+        b1 = b0
+    return t * b1 - b2 + row[o]
+
+
+@njit(cache=True)
+def _piece_value(row, base, s):
+    """int_{s_a}^{s} w over the piece (s in [s_a, s_b])."""
+    s_a = row[base + PIECE_SA]
+    s_b = row[base + PIECE_SB]
+    n = int(row[base + PIECE_N])
+    t = (2.0 * s - (s_a + s_b)) / (s_b - s_a)
+    t = min(max(t, -1.0), 1.0)
+    v = _clenshaw(row, base + PIECE_COEF, n + 1, t)
+    if row[base + PIECE_SING] != 0.0:
+        if s >= s_b:
+            return INF
+        v += row[base + PIECE_HF] * math.log((s_b - s_a) / (s_b - s))
+    return v
+
+
+@njit(cache=True)
+def _piece_rate(row, base, s):
+    """w(s) from the piece's representation (derivative of the antiderivative series)."""
+    s_a = row[base + PIECE_SA]
+    s_b = row[base + PIECE_SB]
+    n = int(row[base + PIECE_N])
+    h = 0.5 * (s_b - s_a)
+    t = min(max((2.0 * s - (s_a + s_b)) / (s_b - s_a), -1.0), 1.0)
+    # d/dt sum A_k T_k = sum k A_k U_{k-1}(t): Clenshaw on U.
+    o = base + PIECE_COEF
+    b1 = 0.0
+    b2 = 0.0
+    for k in range(n, 0, -1):
+        b0 = 2.0 * t * b1 - b2 + k * row[o + k]
+        b2 = b1
+        b1 = b0
+    v = b1 / h
+    if row[base + PIECE_SING] != 0.0:
+        v += row[base + PIECE_HF] / max(s_b - s, 1e-300)
+    return v
+
+
+@njit(cache=True)
+def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """Find case i's window in the mode and represent Lambda on it in ``row`` (float64
+    [HZ_COLS]). Returns (s_in, s_out, forced); s_in = inf if the window is empty. An
+    unbounded window (the flow settles inside the neighbourhood) is cut at a finite s_out
+    and reported as not forced: the kernel then stops there and starts over."""
+    s_in, s_out, forced = clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+    row[HZ_KIND] = KIND_NONE
+    row[HZ_S_IN] = s_in
+    row[HZ_S_OUT] = s_out
+    row[HZ_FORCED] = 1.0 if forced else 0.0
+    row[HZ_CUT] = 0.0
+    if s_in == INF:
+        return s_in, s_out, forced
+    if clock == CLOCK_TIME and not Vr[i] and s_out < INF:
+        a = cs[i, CASE_A]
+        Cc = cs[i, CASE_B] / a - thr - eps
+        if s_in > 0.0:
+            g0 = 2.0 * eps
+        else:
+            g0 = eps - (Tr[i] - thr)
+        if a > 0.0 and Cc > 0.0 and g0 > 0.0:
+            row[HZ_KIND] = KIND_CLOSED_TIME
+            row[HZ_G0] = g0
+            row[HZ_C] = Cc
+            row[HZ_RATE] = a
+            return s_in, s_out, forced
+    if s_out == INF:
+        rmin = alpha if alpha > 0.0 else 1.0
+        kq = cs[i, CASE_K] if Vr[i] else cs[i, CASE_A]
+        if kq > 0.0:
+            rmin = min(rmin, kq)
+        s_out = s_in + 10.0 / rmin
+        forced = False
+        row[HZ_S_OUT] = s_out
+        row[HZ_FORCED] = 0.0
+        row[HZ_CUT] = 1.0
+    if not s_out > s_in:
+        row[HZ_KIND] = KIND_CHEB
+        row[HZ_NP] = 0
+        return s_in, s_out, forced
+    H_f = 0.0
+    split_pole = forced
+    if forced:
+        H_f = _pole_residue(i, s_out, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+        if not H_f < INF:
+            split_pole = False  # a tangential touch of the forced level: no pole to split
+    # Pieces from left to right: a stack of pending intervals, processed leftmost first.
+    st_a = np.empty(MAX_PIECES + 1)
+    st_b = np.empty(MAX_PIECES + 1)
+    nst = 1
+    st_a[0] = s_in
+    st_b[0] = s_out
+    npc = 0
+    cum = 0.0
+    while nst > 0:
+        nst -= 1
+        sa = st_a[nst]
+        sb = st_b[nst]
+        sing = split_pole and sb == s_out
+        base = HZ_HEAD + npc * PIECE_COLS
+        ok = False
+        n_used = 8
+        tail, scale = _fit(row, base, 8, i, sa, sb, sing, H_f, clock, Tr, Vr, cs, thr,
+                           direction, eps, A, B, alpha)
+        if tail <= TAIL_TOL * scale:
+            ok = True
+        else:
+            n_used = NCH
+            tail, scale = _fit(row, base, NCH, i, sa, sb, sing, H_f, clock, Tr, Vr, cs, thr,
+                               direction, eps, A, B, alpha)
+            ok = tail <= TAIL_TOL * scale
+        if not ok and npc + nst + 2 <= MAX_PIECES and sb - sa > 1e-12 * (1.0 + sb):
+            m = 0.5 * (sa + sb)
+            st_a[nst] = m
+            st_b[nst] = sb
+            st_a[nst + 1] = sa
+            st_b[nst + 1] = m
+            nst += 2
+            continue
+        _integrate_coeffs(row, base, n_used, 0.5 * (sb - sa))
+        row[base + PIECE_SA] = sa
+        row[base + PIECE_SB] = sb
+        row[base + PIECE_SING] = 1.0 if sing else 0.0
+        row[base + PIECE_HF] = H_f
+        row[base + PIECE_CUM0] = cum
+        row[base + PIECE_N] = n_used
+        npc += 1
+        if not sing:
+            cum += _clenshaw(row, base + PIECE_COEF, n_used + 1, 1.0)
+    row[HZ_KIND] = KIND_CHEB
+    row[HZ_NP] = npc
+    return s_in, s_out, forced
+
+
+@njit(cache=True)
+def hazard_cum(row, s):
+    """Lambda(s) = int_{s_in}^{min(s, s_out)} w (0 before the window); inf at the pole."""
+    s_in = row[HZ_S_IN]
+    if not s > s_in:
+        return 0.0
+    s_out = row[HZ_S_OUT]
+    if s >= s_out:
+        if row[HZ_FORCED] != 0.0:
+            return INF
+        s = s_out
+    if row[HZ_KIND] == KIND_CLOSED_TIME:
+        a = row[HZ_RATE]
+        Cc = row[HZ_C]
+        x = Cc * math.expm1(a * (s - s_in)) / row[HZ_G0]
+        if x >= 1.0:
+            return INF
+        return -math.log1p(-x) / (a * Cc)
+    npc = int(row[HZ_NP])
+    for p in range(npc):
+        base = HZ_HEAD + p * PIECE_COLS
+        if s <= row[base + PIECE_SB] or p == npc - 1:
+            return row[base + PIECE_CUM0] + _piece_value(row, base, s)
+    return 0.0
+
+
+@njit(cache=True)
+def hazard_total(row):
+    """Lambda over the whole window (inf for a forced window)."""
+    if row[HZ_FORCED] != 0.0:
+        return INF
+    return hazard_cum(row, row[HZ_S_OUT])
+
+
+@njit(cache=True)
+def hazard_solve(row, need):
+    """The s in the window with Lambda(s) = need > 0 (inf if the window's total is less).
+    Closed form for the closed-valve time clock; else safeguarded Newton on the piece's
+    explicit Lambda (bisection when a step leaves the bracket)."""
+    s_in = row[HZ_S_IN]
+    s_out = row[HZ_S_OUT]
+    forced = row[HZ_FORCED] != 0.0
+    if row[HZ_KIND] == KIND_CLOSED_TIME:
+        a = row[HZ_RATE]
+        Cc = row[HZ_C]
+        ds = math.log1p(row[HZ_G0] * (-math.expm1(-a * Cc * need)) / Cc) / a
+        return min(s_in + ds, s_out)
+    npc = int(row[HZ_NP])
+    if npc == 0:
+        return s_out if forced else INF
+    for p in range(npc):
+        base = HZ_HEAD + p * PIECE_COLS
+        sing = row[base + PIECE_SING] != 0.0
+        last = p == npc - 1
+        s_a = row[base + PIECE_SA]
+        s_b = row[base + PIECE_SB]
+        if not sing:
+            end = row[base + PIECE_CUM0] + _clenshaw(row, base + PIECE_COEF,
+                                                     int(row[base + PIECE_N]) + 1, 1.0)
+            if end < need and not last:
+                continue
+            if end < need:
+                return INF
+        rem = need - row[base + PIECE_CUM0]
+        lo = s_a
+        hi = s_b
+        F_lo = -rem
+        x = s_a
+        # Initial guess: the log term alone (singular) or linear interpolation.
+        if sing and row[base + PIECE_HF] > 0.0:
+            xg = s_b - (s_b - s_a) * math.exp(-rem / row[base + PIECE_HF])
+            if lo < xg < hi:
+                x = xg
+        for _ in range(100):
+            F_x = _piece_value(row, base, x) - rem if x > lo else F_lo
+            if abs(F_x) <= 1e-14 * (1.0 + need):
+                return x
+            if F_x < 0.0:
+                lo = x
+            else:
+                hi = x
+            if hi - lo <= 4e-16 * abs(hi):
+                return hi
+            w = _piece_rate(row, base, x)
+            xn = x - F_x / w if (w > 0.0 and w < INF) else 0.5 * (lo + hi)
+            if not (lo < xn < hi):
+                xn = 0.5 * (lo + hi)
+            x = xn
+        return hi
+    return INF
+
+
+@njit(cache=True)
+def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """Relative time at which lam_i + Lambda reaches E_i in this mode (inf if not), the window
+    (s_in, s_out), and the relative time at which to stop without switching (the re-entry
+    into the neighbourhood, or the end of a cut window; inf if none). Fills ``row`` for
+    :func:`hazard_cum`."""
+    s_in, s_out, forced = hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+                                       alpha)
+    if s_in == INF:
+        return INF, s_in, s_out, INF
+    need = E_i - lam_i
+    if need <= 0.0:
+        return s_in, s_in, s_out, INF
+    s = hazard_solve(row, need)
+    if s < INF:
+        return s, s_in, s_out, INF
+    if forced:
+        return s_out, s_in, s_out, INF
+    if row[HZ_CUT] != 0.0:
+        return INF, s_in, s_out, s_out
+    # The trajectory may re-enter the neighbourhood later in this mode: stop there.
+    s_re = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps, direction,
+                       s_out)
+    return INF, s_in, s_out, s_re
