@@ -188,7 +188,7 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             else:
                 cand[q], win_in[q], win_out[q], s_re = clock_candidate(
                     hz[q], q, lam[q], lev[q], clock, Tr, Vr, cs, thr, direction, eq, A, B,
-                    alpha)
+                    alpha, s_min)
                 if s_re < s_brk:
                     s_brk = s_re
             if cand[q] < s_min:

@@ -49,7 +49,8 @@ from numba import njit
 
 from .flows import rate
 from .layout import CASE_A, CASE_B, CASE_F, CASE_G, CASE_K
-from .rack import m_cross, m_open_critical, m_pressure, m_temp
+from .flows import phi, psi
+from .rack import lin_int, m_cross, m_open_critical, m_pressure, m_temp
 
 INF = math.inf
 CLOCK_ARCLENGTH, CLOCK_TIME = 1, 2
@@ -62,19 +63,26 @@ HZ_HEAD = 9
 PIECE_SA, PIECE_SB, PIECE_SING, PIECE_HF, PIECE_CUM0, PIECE_N = range(6)
 PIECE_COEF = 6
 PIECE_COLS = PIECE_COEF + NCH + 1
-HZ_COLS = HZ_HEAD + MAX_PIECES * PIECE_COLS
+# Scratch space at the end of the row (no allocation per window: allocating inside the
+# kernel's parallel loop costs far more than the arithmetic).
+SCR_VALS = HZ_HEAD + MAX_PIECES * PIECE_COLS
+SCR_A = SCR_VALS + NCH
+SCR_INT = SCR_A + NCH + 2
+SCR_STA = SCR_INT + NCH + 1
+SCR_STB = SCR_STA + MAX_PIECES + 1
+HZ_COLS = SCR_STB + MAX_PIECES + 1
 KIND_NONE, KIND_CLOSED_TIME, KIND_CHEB = 0, 1, 2
 
 
-def _cos_table(n):
-    j = np.arange(n)
-    nodes = np.cos(np.pi * (j + 0.5) / n)
-    k = np.arange(n)[:, None]
-    return nodes, np.cos(np.pi * k * (j[None, :] + 0.5) / n)
+def _node_table(n):
+    """Chebyshev points of the first kind x_j = cos(theta_j) and 1 - x_j = 2 sin^2(theta_j/2)
+    (accurate near x = 1)."""
+    theta = np.pi * (np.arange(n) + 0.5) / n
+    return np.cos(theta), 2.0 * np.sin(0.5 * theta) ** 2
 
 
-NODES8, COS8 = _cos_table(8)
-NODES16, COS16 = _cos_table(16)
+NODES8, OMX8 = _node_table(8)
+NODES16, OMX16 = _node_table(NCH)
 
 
 @njit(cache=True)
@@ -154,22 +162,39 @@ def intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
 
 
 @njit(cache=True)
-def _smooth_factor(i, s, s_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """H(s) = w(s) (s_f - s) on a piece ending at the pole s_f (gap clipped at 0 from below:
-    the window lies inside the neighbourhood)."""
-    Ti = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s)
-    gap = eps - direction * (Ti - thr)
+def _smooth_factor(i, sigma, s_f, P_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """H = w (s_f - s) at s = s_f - sigma on a piece ending at the pole s_f.
+
+    The gap is the flow's displacement from the forced state (T_f = thr + direction eps,
+    P_f at s_f) run backwards by sigma, written without a difference of nearly equal numbers:
+    dT = phi(r, -sigma) T'(s_f) (+ the pressure transient's term for an open valve), so it
+    keeps full relative accuracy as sigma -> 0 (evaluated from the mode's start instead, the
+    gap would carry an absolute error of ulp(T), far above itself near the pole)."""
+    T_f = thr + direction * eps
+    tau = -sigma
+    if Vr[i]:
+        k = cs[i, CASE_K]
+        g = cs[i, CASE_G]
+        f = cs[i, CASE_F]
+        if alpha == 0.0:
+            dT = phi(k, tau) * (g * P_f + f - k * T_f) + g * A * lin_int(k, tau)
+        else:
+            dT = phi(k, tau) * (g * A + f - k * T_f) + g * (P_f - A) * psi(k, alpha, tau)
+    else:
+        a = cs[i, CASE_A]
+        dT = phi(a, tau) * (cs[i, CASE_B] - a * T_f)
+    gap = -direction * dT
     c = 1.0
     if clock == CLOCK_ARCLENGTH:
-        c = clock_speed(s, Tr, Vr, cs, A, B, alpha)
-    if gap <= 0.0:
+        c = clock_speed(s_f - sigma, Tr, Vr, cs, A, B, alpha)
+    if not gap > 0.0:
         return INF
-    return c * (s_f - s) / gap
+    return c * sigma / gap
 
 
 @njit(cache=True)
 def _pole_residue(i, s_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """H(s_f) = c(s_f) / u'(s_f): the limit of w (s_f - s) at the forced point."""
+    """c(s_f) / u'(s_f): the limit of w (s_f - s) at the forced point (inf if u' = 0)."""
     T_f = thr + direction * eps
     P_f = m_pressure(A, B, alpha, s_f)
     du = direction * _case_rate(cs, i, T_f, Vr[i], P_f)
@@ -182,42 +207,62 @@ def _pole_residue(i, s_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
 
 
 @njit(cache=True)
-def _fit(row, base, n, i, s_a, s_b, sing, H_f, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, thr, direction, eps, A, B,
          alpha):
-    """Chebyshev coefficients (n points) of the smooth function of the piece into
-    row[base + PIECE_COEF:] (temporarily as the function's coefficients); returns
-    (tail, scale) for the acceptance test, or (inf, 0) if a value is not finite."""
-    nodes = NODES8 if n == 8 else NODES16
-    ctab = COS8 if n == 8 else COS16
+    """Interpolate the piece's smooth function at n Chebyshev points: w itself, or on the
+    piece ending at the pole H = w (s_b - s) = p(t), t in [-1, 1]. Stores in
+    row[base + PIECE_COEF:] the coefficients of what is integrated as a polynomial (w, or
+    -q with q(t) = (p(1) - p(t)) / (1 - t), an exact division in the Chebyshev basis:
+    (1 - T_k) / (1 - t) = k + 2 sum_{0<j<k} (k - j) T_j), so that the integral over the piece
+    up to t is p(1) log(2 / (1 - t)) - int_{-1}^t q. Returns (tail, scale, p(1)): the last
+    two coefficients of the interpolant and its largest value (inf, 0, 0 if a value is not
+    finite)."""
+    P_f = m_pressure(A, B, alpha, s_b) if sing else 0.0
     c = 0.5 * (s_a + s_b)
     h = 0.5 * (s_b - s_a)
-    vals = np.empty(NCH)
-    scale = abs(H_f) if sing else 0.0
-    for j in range(n):
-        s = c + h * nodes[j]
-        if sing:
-            Hs = _smooth_factor(i, s, s_b, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-            v = (Hs - H_f) / (s_b - s)
-            sc = abs(Hs)
-        else:
-            v = intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-            sc = abs(v)
-        if not (abs(v) < INF):
-            return INF, 0.0
-        vals[j] = v
-        if sing:
-            sc = max(sc, abs(v) * h)  # D's contribution to the integral over the piece
-        if sc > scale:
-            scale = sc
+    o = base + PIECE_COEF
     for k in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += vals[j] * ctab[k, j]
-        row[base + PIECE_COEF + k] = acc * (1.0 if k == 0 else 2.0) / n
-    tail = abs(row[base + PIECE_COEF + n - 1]) + abs(row[base + PIECE_COEF + n - 2])
+        row[o + k] = 0.0
+    scale = 0.0
+    nodes = NODES8 if n == 8 else NODES16
+    omx = OMX8 if n == 8 else OMX16
+    for j in range(n):
+        x = nodes[j]
+        if sing:
+            v = _smooth_factor(i, h * omx[j], s_b, P_f, clock, Tr, Vr, cs, thr, direction, eps,
+                               A, B, alpha)
+        else:
+            v = intensity(i, c + h * x, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+        if not (abs(v) < INF):
+            return INF, 0.0, 0.0
+        scale = max(scale, abs(v))
+        # a_k += v T_k(x_j), T_k by the three-term recurrence.
+        t0 = 1.0
+        t1 = x
+        row[o] += v
+        row[o + 1] += v * x
+        for k in range(2, n):
+            t2 = 2.0 * x * t1 - t0
+            row[o + k] += v * t2
+            t0 = t1
+            t1 = t2
+    for k in range(n):
+        row[o + k] *= (1.0 if k == 0 else 2.0) / n
+    tail = abs(row[o + n - 1]) + abs(row[o + n - 2])
+    p1 = 0.0
     if sing:
-        tail *= h  # compare D's coefficients by their contribution to the integral
-    return tail, scale
+        for k in range(n):
+            p1 += row[o + k]
+        # q_j = 2 (sum_{k>j} k a_k - j sum_{k>j} a_k) (j >= 1), q_0 = sum_k k a_k; store -q.
+        s1 = 0.0
+        s2 = 0.0
+        for j in range(n - 1, -1, -1):
+            a_j = row[o + j]
+            qj = (s2 if j == 0 else 2.0 * (s2 - j * s1))
+            s1 += a_j
+            s2 += j * a_j
+            row[o + j] = -qj
+    return tail, scale, p1
 
 
 @njit(cache=True)
@@ -225,10 +270,14 @@ def _integrate_coeffs(row, base, n, h):
     """Replace the n coefficients a_k by the n + 1 coefficients of the antiderivative (times
     the half-width h), zero at the piece's left end."""
     o = base + PIECE_COEF
-    a = np.zeros(NCH + 2)
-    for k in range(n):
-        a[k] = row[o + k]
-    Acoef = np.zeros(NCH + 1)
+    # Loops, not array expressions: callees of the kernel's parallel loop are compiled with
+    # its flags, and an array expression there would become a parallel region of its own.
+    a = row[SCR_A:SCR_A + NCH + 2]
+    Acoef = row[SCR_INT:SCR_INT + NCH + 1]
+    for k in range(NCH + 2):
+        a[k] = row[o + k] if k < n else 0.0
+    for k in range(NCH + 1):
+        Acoef[k] = 0.0
     Acoef[1] = a[0] - 0.5 * a[2]
     for k in range(2, n + 1):
         Acoef[k] = (a[k - 1] - a[k + 1]) / (2.0 * k)
@@ -299,6 +348,14 @@ def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     unbounded window (the flow settles inside the neighbourhood) is cut at a finite s_out
     and reported as not forced: the kernel then stops there and starts over."""
     s_in, s_out, forced = clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+    return hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha, s_in,
+                       s_out, forced)
+
+
+@njit(cache=True)
+def hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha, s_in, s_out,
+                forced):
+    """:func:`hazard_build` for the window (s_in, s_out, forced) found already."""
     row[HZ_KIND] = KIND_NONE
     row[HZ_S_IN] = s_in
     row[HZ_S_OUT] = s_out
@@ -333,15 +390,12 @@ def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
         row[HZ_KIND] = KIND_CHEB
         row[HZ_NP] = 0
         return s_in, s_out, forced
-    H_f = 0.0
-    split_pole = forced
-    if forced:
-        H_f = _pole_residue(i, s_out, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-        if not H_f < INF:
-            split_pole = False  # a tangential touch of the forced level: no pole to split
+    # A forced end is a simple pole of w unless the forced level is only touched (u' = 0).
+    split_pole = forced and _pole_residue(i, s_out, clock, Tr, Vr, cs, thr, direction, eps,
+                                          A, B, alpha) < INF
     # Pieces from left to right: a stack of pending intervals, processed leftmost first.
-    st_a = np.empty(MAX_PIECES + 1)
-    st_b = np.empty(MAX_PIECES + 1)
+    st_a = row[SCR_STA:SCR_STA + MAX_PIECES + 1]
+    st_b = row[SCR_STB:SCR_STB + MAX_PIECES + 1]
     nst = 1
     st_a[0] = s_in
     st_b[0] = s_out
@@ -353,16 +407,14 @@ def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
         sb = st_b[nst]
         sing = split_pole and sb == s_out
         base = HZ_HEAD + npc * PIECE_COLS
-        ok = False
         n_used = 8
-        tail, scale = _fit(row, base, 8, i, sa, sb, sing, H_f, clock, Tr, Vr, cs, thr,
-                           direction, eps, A, B, alpha)
-        if tail <= TAIL_TOL * scale:
-            ok = True
-        else:
-            n_used = NCH
-            tail, scale = _fit(row, base, NCH, i, sa, sb, sing, H_f, clock, Tr, Vr, cs, thr,
+        tail, scale, p1 = _fit(row, base, 8, i, sa, sb, sing, clock, Tr, Vr, cs, thr,
                                direction, eps, A, B, alpha)
+        ok = tail <= TAIL_TOL * scale
+        if not ok:
+            n_used = NCH
+            tail, scale, p1 = _fit(row, base, NCH, i, sa, sb, sing, clock, Tr, Vr, cs, thr,
+                                   direction, eps, A, B, alpha)
             ok = tail <= TAIL_TOL * scale
         if not ok and npc + nst + 2 <= MAX_PIECES and sb - sa > 1e-12 * (1.0 + sb):
             m = 0.5 * (sa + sb)
@@ -372,11 +424,11 @@ def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
             st_b[nst + 1] = m
             nst += 2
             continue
-        _integrate_coeffs(row, base, n_used, 0.5 * (sb - sa))
+        _integrate_coeffs(row, base, n_used, 1.0 if sing else 0.5 * (sb - sa))
         row[base + PIECE_SA] = sa
         row[base + PIECE_SB] = sb
         row[base + PIECE_SING] = 1.0 if sing else 0.0
-        row[base + PIECE_HF] = H_f
+        row[base + PIECE_HF] = p1
         row[base + PIECE_CUM0] = cum
         row[base + PIECE_N] = n_used
         npc += 1
@@ -385,6 +437,17 @@ def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     row[HZ_KIND] = KIND_CHEB
     row[HZ_NP] = npc
     return s_in, s_out, forced
+
+
+@njit(cache=True)
+def hazard_pole(row):
+    """Where this representation puts the pole of w (the forced point; inf if none): s_out,
+    or for the closed form its own s_in + log1p(g0 / C) / a (equal to rounding)."""
+    if row[HZ_FORCED] == 0.0:
+        return INF
+    if row[HZ_KIND] == KIND_CLOSED_TIME:
+        return row[HZ_S_IN] + math.log1p(row[HZ_G0] / row[HZ_C]) / row[HZ_RATE]
+    return row[HZ_S_OUT]
 
 
 @njit(cache=True)
@@ -401,10 +464,16 @@ def hazard_cum(row, s):
     if row[HZ_KIND] == KIND_CLOSED_TIME:
         a = row[HZ_RATE]
         Cc = row[HZ_C]
-        x = Cc * math.expm1(a * (s - s_in)) / row[HZ_G0]
-        if x >= 1.0:
+        g0 = row[HZ_G0]
+        x = Cc * math.expm1(a * (s - s_in)) / g0
+        if x <= 0.5:
+            return -math.log1p(-x) / (a * Cc)
+        # Near the pole s_p: 1 - x = -(C + g0) expm1(-a (s_p - s)) / g0, without the
+        # cancellation of 1 - x.
+        d = hazard_pole(row) - s
+        if not d > 0.0:
             return INF
-        return -math.log1p(-x) / (a * Cc)
+        return -math.log(-(Cc + g0) * math.expm1(-a * d) / g0) / (a * Cc)
     npc = int(row[HZ_NP])
     for p in range(npc):
         base = HZ_HEAD + p * PIECE_COLS
@@ -480,13 +549,25 @@ def hazard_solve(row, need):
 
 
 @njit(cache=True)
-def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha,
+                    s_cap):
     """Relative time at which lam_i + Lambda reaches E_i in this mode (inf if not), the window
     (s_in, s_out), and the relative time at which to stop without switching (the re-entry
     into the neighbourhood, or the end of a cut window; inf if none). Fills ``row`` for
-    :func:`hazard_cum`."""
-    s_in, s_out, forced = hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B,
-                                       alpha)
+    :func:`hazard_cum`.
+
+    ``s_cap``: an earlier switching is already known (relative s). A window that opens
+    after it (beyond the tie tolerance) cannot hold this step's switching nor any of its
+    hazard, so it is not represented (returns inf; the next step looks again)."""
+    s_in, s_out, forced = clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+    if s_cap < INF and s_in < INF and s_in > s_cap + 2.0 * max(1e-12, 1e-13 * s_cap):
+        row[HZ_KIND] = KIND_NONE
+        row[HZ_S_IN] = s_in
+        row[HZ_S_OUT] = s_out
+        row[HZ_FORCED] = 0.0
+        return INF, s_in, s_out, INF
+    s_in, s_out, forced = hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+                                      alpha, s_in, s_out, forced)
     if s_in == INF:
         return INF, s_in, s_out, INF
     need = E_i - lam_i
