@@ -18,6 +18,8 @@ comparison.
     python benchmarks/bench_cases.py --quick    # t_end = 1e4 s, for development
     python benchmarks/bench_cases.py --compare  # N = 1000 over 4e4 s with both kernels: same
                                                 # events? and the two times (half a minute)
+    python benchmarks/bench_cases.py --quick --clock time   # the time clock (dense kernel:
+                                                # the event queue runs the distance clock only)
 """
 from __future__ import annotations
 
@@ -39,11 +41,12 @@ from bench_kernel import best_of, machine  # noqa: E402
 SIZES = (2, 10, 100, 1000)
 
 
-def open_share(N, eps, t_end):
+def open_share(N, eps, t_end, clock="distance"):
     """Time-averaged share of open valves over [0, t_end] on one trajectory (from its event
     table), and the largest share seen at once."""
     plant = refsync.preset("physical", n_cases=N)
-    res = S.simulate(plant, t_end, [spread_start(plant)], noise=NoiseSpec(epsilon=eps), n=1,
+    res = S.simulate(plant, t_end, [spread_start(plant)],
+                     noise=NoiseSpec(epsilon=eps, clock=clock), n=1,
                      threads=1, record_states=False, progress=False)
     ev = res.events
     n_open = np.cumsum(np.where(ev["valve"].to_numpy() == 1, 1, -1))
@@ -51,17 +54,18 @@ def open_share(N, eps, t_end):
     return float((n_open * np.diff(t)).sum() / (t_end * N)), float(n_open.max() / N)
 
 
-def bench(N, eps, t_end, kernel="auto", repeat=3):
+def bench(N, eps, t_end, kernel="auto", repeat=3, clock="distance"):
     plant = refsync.preset("physical", n_cases=N)
     n = max(1, 1000 // N)
     old = S.KERNEL
     S.KERNEL = kernel
     try:
-        r = best_of(repeat, plant, NoiseSpec(epsilon=eps), n=n, t_end=t_end, threads=1)
+        r = best_of(repeat, plant, NoiseSpec(epsilon=eps, clock=clock), n=n, t_end=t_end,
+                    threads=1)
     finally:
         S.KERNEL = old
     r["command"] = (f"refsync bench --preset physical --cases {N} --epsilon {eps:g} --n {n} "
-                    f"--t-end {t_end:g} --threads 1 --json")
+                    f"--t-end {t_end:g} --threads 1 --clock {clock} --json")
     return r
 
 
@@ -97,6 +101,8 @@ def main(argv=None):
     ap.add_argument("--compare", action="store_true",
                     help="only compare the two kernels' events at N = 1000 over 4e4 s")
     ap.add_argument("--eps", type=float, default=0.1, help="noise half-width, degrees C")
+    ap.add_argument("--clock", choices=("distance", "time", "arclength"), default="distance",
+                    help="noise clock (time and arclength run the dense kernel)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="timed runs per row (the fastest is kept)")
     ap.add_argument("--json", metavar="FILE", help="write the rows as JSON")
@@ -106,7 +112,7 @@ def main(argv=None):
         return
     t_end = 1e4 if args.quick else 1e5
     print(f"# refsync {refsync.__version__}; {machine()}")
-    print(f"# physical preset grown to N cases, spread start, eps = {args.eps:g}, distance "
+    print(f"# physical preset grown to N cases, spread start, eps = {args.eps:g}, {args.clock} "
           f"clock, n = max(1, 1000 // N) trajectories over [0, {t_end:g}] s, 1 thread")
     print(f"{'N':>5s} {'kernel':>6s} {'n':>4s} {'events':>8s} {'seconds':>8s} {'events/s':>9s} "
           f"{'ns/event':>8s} {'x N=2':>6s} {'refine/ev':>9s} {'resets':>6s} {'open/N':>6s} "
@@ -116,13 +122,14 @@ def main(argv=None):
     for kernel, horizon in kernels:
         base = None
         for N in SIZES:
-            r = bench(N, args.eps, horizon, kernel, 1 if kernel == "dense" else args.repeat)
+            r = bench(N, args.eps, horizon, kernel, 1 if kernel == "dense" else args.repeat,
+                      args.clock)
             rows.append(r)
             cost = r["seconds"] / r["events"]
             base = base or cost
             st = r["kernel_stats"]
             if st:
-                share, peak = open_share(N, args.eps, horizon)
+                share, peak = open_share(N, args.eps, horizon, args.clock)
                 r["open_share_time_average"], r["open_share_max"] = share, peak
                 extra = (f"{st['refinements'] / st['switchings']:9.2f} {st['band_resets']:6d} "
                          f"{st['open_valve_sum'] / st['switchings'] / N:6.3f} {share:7.3f} "

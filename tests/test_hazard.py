@@ -10,8 +10,8 @@ alpha = 0 mode), Lambda is integrated by mpmath's tanh-sinh quadrature at 30 dig
 kernel's Lambda must agree to RTOL = 1e-12 relative at random points of random windows,
 including points close to the pole (there Lambda is as sensitive to the pole's position, a
 crossing time known to rounding, as w(s) per second: the reference is taken at the same
-distance from its own 30-digit pole, which must agree with the kernel's to 1e-14); its inverse (the switching time for a target E) must
-give Lambda_ref = E to the same accuracy.
+distance from its own 30-digit pole, which must agree with the kernel's to 1e-14); its
+inverse (the switching time for a target E) must give Lambda_ref = E to the same accuracy.
 """
 import math
 

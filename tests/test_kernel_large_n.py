@@ -20,10 +20,11 @@ ATOL_T = 1e-9   # s, event times
 ATOL_X = 1e-9   # degrees C / bar, states at events
 
 
-def run(plant, t_end, init, kernel, monkeypatch, eps=0.0, n=2, seed=11, progress=False, **kw):
+def run(plant, t_end, init, kernel, monkeypatch, eps=0.0, n=2, seed=11, progress=False,
+        clock="distance", **kw):
     monkeypatch.setattr(S, "KERNEL", kernel)
-    res = S.simulate(plant, t_end, init, noise=NoiseSpec(epsilon=eps), n=n, seed=seed,
-                     threads=1, progress=progress, **kw)
+    res = S.simulate(plant, t_end, init, noise=NoiseSpec(epsilon=eps, clock=clock), n=n,
+                     seed=seed, threads=1, progress=progress, **kw)
     assert S.LAST_KERNEL_STATS["kernel"] == ("dense" if kernel == "dense" else "queue")
     return res
 
@@ -132,14 +133,35 @@ def test_threads_give_identical_events(monkeypatch):
     assert one.events.equals(two.events)
 
 
-def test_other_clocks_use_the_dense_kernel(monkeypatch):
+def test_arclength_clock_uses_the_dense_kernel(monkeypatch):
     plant = refsync.preset("paper")
     monkeypatch.setattr(S, "KERNEL", "auto")
-    S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1, clock="time"),
+    S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1, clock="arclength"),
                progress=False)
     assert S.LAST_KERNEL_STATS["kernel"] == "dense"
-    S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1), progress=False)
-    assert S.LAST_KERNEL_STATS["kernel"] == "queue"
+    for clock in ("distance", "time"):
+        S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1, clock=clock),
+                   progress=False)
+        assert S.LAST_KERNEL_STATS["kernel"] == "queue"
+
+
+@pytest.mark.parametrize("n_cases,eps,t_end", [(None, 0.1, 2e4), (10, 0.2, 5e3), (50, 0.1, 2e3)])
+def test_time_clock_same_events_as_dense(n_cases, eps, t_end, monkeypatch):
+    """The time clock in the event queue (closed valves: a closed-form switching time computed
+    when they close; open valves: bounded by their entry into the neighbourhood, then the
+    hazard on the mode's window) gives the dense kernel's events, also across chunks and
+    small event buffers (the closed valves' integrated hazard is written back at each stop)."""
+    if n_cases is None:
+        plant, init = refsync.preset("paper"), [[1.0, 3.0, 0.5]]
+    else:
+        plant = hetero_plant(n_cases)
+        init = [spread_start(plant)]
+    dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, clock="time")
+    queue = run(plant, t_end, init, "auto", monkeypatch, eps=eps, clock="time")
+    assert_same_events(dense, queue)
+    monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
+    chunked = run(plant, t_end, init, "auto", monkeypatch, eps=eps, clock="time", progress=True)
+    assert_same_events(dense, chunked)
 
 
 def test_thousand_cases_open_share(monkeypatch):

@@ -42,7 +42,10 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False) -> b
         return False
     if has_rack and not QUEUE_RACK:
         return False
-    return method == K.METHOD_EXACT and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0))
+    # The event queue runs the distance and time clocks (issue 12); arclength's speed couples
+    # every case at every instant, so it stays on the dense kernel.
+    return method == K.METHOD_EXACT and (clock in (K.CLOCK_DISTANCE, K.CLOCK_TIME)
+                                         or not np.any(eps > 0))
 
 
 QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack

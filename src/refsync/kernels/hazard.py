@@ -49,7 +49,7 @@ from numba import njit
 
 from .flows import rate
 from .layout import CASE_A, CASE_B, CASE_F, CASE_G, CASE_K
-from .flows import phi, psi
+from .flows import closed_cross_up, phi, psi
 from .rack import lin_int, m_cross, m_open_critical, m_pressure, m_temp
 
 INF = math.inf
@@ -584,3 +584,43 @@ def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, 
     s_re = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps, direction,
                        s_out)
     return INF, s_in, s_out, s_re
+
+
+@njit(cache=True)
+def closed_time_switch(T0, a, b, T_u, eps, need):
+    """Seconds from a closed valve's state T0 (degrees C) to its switching under the time
+    clock, with ``need`` = E - lam of its exponential target still to integrate: the entry
+    into the neighbourhood (closed form) plus the closed-form root. The closed flow does not
+    involve P, so this holds whatever the modes in between (the event-queue kernel computes
+    it once, when the valve closes)."""
+    C = b / a - T_u - eps
+    if T0 >= T_u - eps:
+        s_in = 0.0
+        g0 = eps - (T0 - T_u)
+    else:
+        s_in = closed_cross_up(T0, a, b, T_u - eps)
+        g0 = 2.0 * eps
+    if not g0 > 0.0:
+        return s_in
+    if need <= 0.0:
+        return s_in
+    return s_in + math.log1p(g0 * (-math.expm1(-a * C * need)) / C) / a
+
+
+@njit(cache=True)
+def closed_time_lam(T0, a, b, T_u, eps, d):
+    """Lambda of the time clock accumulated by a closed valve over the d seconds from its
+    state T0 (0 before the neighbourhood)."""
+    C = b / a - T_u - eps
+    if T0 >= T_u - eps:
+        s_in = 0.0
+        g0 = eps - (T0 - T_u)
+    else:
+        s_in = closed_cross_up(T0, a, b, T_u - eps)
+        g0 = 2.0 * eps
+    if not d > s_in or not g0 > 0.0:
+        return 0.0
+    x = C * math.expm1(a * (d - s_in)) / g0
+    if x >= 1.0:
+        return INF
+    return -math.log1p(-x) / (a * C)

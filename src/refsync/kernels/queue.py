@@ -45,17 +45,18 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
+from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
                        record_event, samples_before)
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
-                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, NOISE_LEV, RACK_CASE,
-                     OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
+                     CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, NOISE_LAM, NOISE_LEV, OPT_CLOCK,
+                     RACK_CASE, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
                      STAGE_ALPHA, STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
 from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
+from .hazard import HZ_COLS, clock_candidate, closed_time_lam, closed_time_switch, hazard_cum
 from .heap import heap_pop, heap_push, heapify
 
 INF = math.inf
@@ -171,6 +172,11 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     beta = stages[stage, STAGE_BETA]
     alpha_max = stages[K, STAGE_ALPHA]
     lev = noise[r, NOISE_LEV]
+    lam = noise[r, NOISE_LAM]
+    # The time clock (issue 12): closed valves switch at a closed-form time computed when
+    # they close; open valves are bounded by their entry into the neighbourhood and, once
+    # refined, represent their hazard on the mode's window (kernels/hazard.py).
+    timec = options[OPT_CLOCK] == CLOCK_TIME
     N = valve.shape[1]
     G = kg.shape[0]
     xr = x[r]
@@ -199,6 +205,12 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     hold = np.empty(N, dtype=np.int64)
     holdk = np.empty(N)
     xs = np.empty(N)
+    ntc = N if timec else 1
+    hz = np.empty((ntc, HZ_COLS))          # time clock: refined open valves' hazard
+    win_in = np.full(ntc, INF)
+    win_out = np.full(ntc, INF)
+    lamref = np.zeros(ntc)                 # time clock, closed valves: lam at tref
+    Tcur = np.empty(ntc)
     Y = np.zeros(G)                        # accumulators at t_now
     Pcg = np.zeros(G)                      # their reference pressures P_c, bar
     Yt = np.zeros(G)
@@ -236,6 +248,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     no = 0
     for q in range(N):
         Lv[q] = _level(q, Vr[q], Tl, Tu, eps, lev[q])
+        if timec and eps[q] > 0.0:
+            Lv[q] = Tl[q] + eps[q]  # open: bounds aim at the entry into the neighbourhood
+            lamref[q] = lam[q]
         tref[q] = t_now
         Tref[q] = Tr[q]
         if Vr[q]:
@@ -246,7 +261,10 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 nact += 1
             nog[gq] += 1
         else:
-            scr[q] = closed_cross_up(Tr[q], a[q], b[q], Lv[q])
+            if timec and eps[q] > 0.0:
+                scr[q] = closed_time_switch(Tr[q], a[q], b[q], Tu[q], eps[q], lev[q] - lam[q])
+            else:
+                scr[q] = closed_cross_up(Tr[q], a[q], b[q], Lv[q])
             nc = heap_push(ck, ci, nc, t_now + scr[q], q)
 
     Pa = Pn
@@ -255,6 +273,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     ev_since_reset = MIN_EVENTS_PER_RESET  # no widening at the first reset
     zero_steps = 0
     nref = 0
+    s_brk = INF
     while t_now < t_stop:
         # The mode: P(s) = Pinf + dP exp(-alpha s), or Pn + Pinf s where alpha = 0 (no stage
         # running; kernels/rack.py).
@@ -313,6 +332,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
 
         # Earliest closed switching (exact), then refine the open valves that can precede it.
         s_best = INF
+        s_brk = INF
         if nc > 0:
             q = ci[0]
             s_best = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
@@ -330,7 +350,13 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             Tref[q] = Tq
             Yref[q] = Y[gq]
             # The crossing found in an earlier mode is an excellent first guess in this one.
-            if lin:
+            if timec and eps[q] > 0.0:
+                Tcur[q] = Tq
+                sg, win_in[q], win_out[q], s_re = clock_candidate(
+                    hz[q], q, lam[q], lev[q], CLOCK_TIME, Tcur, Vr, cs, Tl[q], -1.0, eps[q],
+                    Pinf, dP, alpha, INF)
+                s_brk = min(s_brk, s_re)
+            elif lin:
                 sg = open_cross_lin(Tq, k[q], g[q], f[q], Pn, Pinf, Lv[q], -1.0, 0.0)
             else:
                 sg = open_cross_guess(Tq, k[q], g[q], f[q], Pinf, dP, alpha, Lv[q], -1.0,
@@ -363,6 +389,12 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         step = s_best
         switching = True
         rack_fires = False
+        if s_brk < step and s_brk < s_rack:
+            # Time clock: an open valve re-enters its neighbourhood later in this mode (or
+            # its window was cut): stop there without switching and look again.
+            step = s_brk
+            switching = False
+            s_rack = INF
         if has_rack and s_rack < INF:
             tol_r = max(TIE_ATOL, TIE_RTOL * min(s_rack, s_best))
             if s_rack + tol_r < s_best:
@@ -482,6 +514,12 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 sm_count[r] = c + 1
                 counts[r, CNT_KSAMPLE] += 1
 
+        if timec:
+            # The refined open valves' hazard over the step (the others' windows open later).
+            for p in range(nref):
+                q = refl[p]
+                if eps[q] > 0.0 and win_in[q] < step:
+                    lam[q] += hazard_cum(hz[q], min(win_out[q], step))
         # Advance the pressure and the accumulators over the step.
         if step > 0.0:
             for p in range(nact):
@@ -528,7 +566,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         else:
             for p in range(ncand):
                 q = cand[p]
-                if sx[q] == step and step > 0.0:
+                if sx[q] == step and step > 0.0 and not timec:
                     xs[q] = Lv[q]  # it switches at its own exact level crossing
                 else:
                     xs[q] = _case_temp(q, t_now, tc, step, Vr, tref, cref, Tref, Yref, Y, group,
@@ -551,9 +589,14 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             Vr[q] = 1 - Vr[q]
             msum += m[q] if Vr[q] else -m[q]
             counts[r, CNT_J] += 1
-            U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, eps[q], rng[r])
+            U = _new_level(CLOCK_TIME if timec else CLOCK_DISTANCE, METHOD_EXACT, eps[q],
+                           rng[r])
             lev[q] = U
             Lv[q] = _level(q, Vr[q], Tl, Tu, eps, U)
+            if timec and eps[q] > 0.0:
+                lam[q] = 0.0
+                lamref[q] = 0.0
+                Lv[q] = Tl[q] + eps[q]
             tref[q] = t_now
             cref[q] = tc
             Tref[q] = xs[q]
@@ -579,7 +622,10 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                     actpos[last] = pos
                     actpos[gq] = -1
                     nact -= 1
-                scr[q] = closed_cross_up(xs[q], a[q], b[q], Lv[q])
+                if timec and eps[q] > 0.0:
+                    scr[q] = closed_time_switch(xs[q], a[q], b[q], Tu[q], eps[q], U)
+                else:
+                    scr[q] = closed_cross_up(xs[q], a[q], b[q], Lv[q])
                 nc = heap_push(ck, ci, nc, t_now + (tc + scr[q]), q)
             if record_events:
                 record_event(r, t_now, counts[r, CNT_J], q, Vr[q], stage, xs, Pn, record_states,
@@ -596,10 +642,13 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         qstats[r, 2] += ncand
         qstats[r, 3] += no
 
-    # Write the lazily held states back at t_now.
+    # Write the lazily held states back at t_now (and, time clock, the closed valves' lam).
     for q in range(N):
         Tr[q] = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y, group, Pcg,
                            a, b, k, g, f)
+        if timec and eps[q] > 0.0 and not Vr[q]:
+            lam[q] = lamref[q] + closed_time_lam(Tref[q], a[q], b[q], Tu[q], eps[q],
+                                                 _age(q, t_now, tc, 0.0, tref, cref))
     xr[N] = Pn
     clock_state[r, CLK_T] = t_now
     clock_state[r, CLK_TIMER] = timer
