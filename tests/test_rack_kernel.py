@@ -242,12 +242,26 @@ def test_sync_measures_skip_the_rack_rows():
                                                   init_valves=[0, 0]))
 
 
+def test_time_clock_queue_matches_dense_with_rack():
+    """With the rack (modes with alpha = 0 included when no stage runs), the time clock in
+    the event queue gives the dense kernel's events up to rounding."""
+    kw = dict(noise=NoiseSpec(epsilon=0.2, clock="time"), seed=4)
+    dense = run(rack_plant(), 3000.0, [0.0, 2.5, 0.8], kernel="dense", **kw)
+    queue = run(rack_plant(), 3000.0, [0.0, 2.5, 0.8], **kw)
+    assert S.LAST_KERNEL_STATS["kernel"] == "queue"
+    a, b = dense.events, queue.events
+    assert len(a) == len(b) > 50
+    for col in ("j", "case", "valve", "stages"):
+        np.testing.assert_array_equal(a[col].values, b[col].values, err_msg=col)
+    np.testing.assert_allclose(a["t"].values, b["t"].values, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("clock", ["distance", "time", "arclength"])
 def test_controller_semantics_in_the_event_table(clock):
     """Every stage change is a crossing of p_on (start) / p_off (stop) after the timer ran
     out, or the timer's expiry with the condition holding; every valve switching lies in the
-    eps-neighbourhood of its facet. With noise on every clock (the dense kernel for time and
-    arclength)."""
+    eps-neighbourhood of its facet. With noise on every clock (the event queue for distance
+    and time, the dense kernel for arclength)."""
     eps = 0.2
     res = run(rack_plant(), 3000.0, [0.0, 2.5, 0.8], noise=NoiseSpec(epsilon=eps, clock=clock),
               seed=3)
