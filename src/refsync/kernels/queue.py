@@ -3,8 +3,13 @@ switching event that does not grow with the number of cases N.
 
 It runs the same hybrid system, noise and event rules as
 :func:`refsync.kernels.ensemble.run_one_exact` for the exact method with the distance clock
-(any eps, including 0 and per-case values) and gives the same events up to rounding; only
-the bookkeeping differs (``docs/performance.md``):
+or the time clock (any eps, including 0 and per-case values) and gives the same events up to
+rounding; only the bookkeeping differs (``docs/performance.md``). Under the time clock
+(issue 12) a closed valve's switching time is the closed form of
+:func:`refsync.kernels.hazard.closed_time_switch`, computed when it closes; an open valve's
+lower bound aims at its entry into the neighbourhood, and a refined open valve represents its
+integrated hazard on the mode's window (:func:`refsync.kernels.hazard.clock_candidate`) and
+accumulates it over the step.
 
 * **Lazy states.** A case's temperature is stored at its own last update time t_ref and
   evaluated in closed form only when needed: at its own switching, when it is a candidate,
