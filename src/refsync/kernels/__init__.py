@@ -1,5 +1,6 @@
-"""Compiled kernels (numba) on plain arrays: closed-form flows, crossings, the integrated hazard of the noise clocks, the
-ensemble simulation loop, the curve intensity, and a counter-free per-trajectory random stream.
+"""Compiled kernels (numba) on plain arrays: closed-form flows, crossings, the integrated
+hazard of the noise clocks, the ensemble simulation loop, the curve intensity, and a
+counter-free per-trajectory random stream.
 
 Developer note
 --------------

@@ -20,7 +20,7 @@ at least ``TIE_ATOL`` seconds) switch at the same instant, one jump each, in inc
 order, so j grows by one per switching and no event is lost or duplicated.
 
 This dense kernel recomputes every case's next crossing at every event (cost O(N) per event).
-For the exact method with the distance clock, and without noise, :func:`refsync.simulate`
+For the exact method with the distance or time clock, and without noise, :func:`refsync.simulate`
 runs the event-queue kernel of :mod:`refsync.kernels.queue` instead, which follows the same
 rules and gives the same events at a cost per event independent of N (docs/performance.md).
 """
@@ -29,7 +29,6 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .flows import rate
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
                      CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, EV_T, EVI_CASE, EVI_J, EVI_STAGES,
@@ -74,12 +73,6 @@ def _case_temp(cs, q, T0, valve, A, B, alpha, s):
 def _case_cross(cs, q, T0, valve, A, B, alpha, L, direction, s_lo):
     return m_cross(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
                    cs[q, CASE_F], A, B, alpha, L, direction, s_lo)
-
-
-@njit(cache=True)
-def _case_rate(cs, q, T, valve, P):
-    return rate(T, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
-                cs[q, CASE_F], P)
 
 
 @njit(cache=True)

@@ -56,8 +56,8 @@ from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZE
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
                      CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, NOISE_LAM, NOISE_LEV, OPT_CLOCK,
-                     RACK_CASE, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
-                     STAGE_ALPHA, STAGE_BETA)
+                     RACK_CASE, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0,
+                     RUN_T_END, STAGE_ALPHA, STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
 from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
