@@ -44,7 +44,14 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
         return False
     if has_rack and not QUEUE_RACK:
         return False
-    return method == K.METHOD_EXACT and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0))
+    if remedy is not None and clock == K.CLOCK_TIME and np.any(eps > 0):
+        # The queue kernel's closed-form time-clock switching of a closed valve knows neither
+        # dither's band offsets nor lockout's deferrals: those runs take the dense kernel.
+        return False
+    # The event queue runs the distance and time clocks (issue 12); arclength's speed couples
+    # every case at every instant, so it stays on the dense kernel.
+    return method == K.METHOD_EXACT and (clock in (K.CLOCK_DISTANCE, K.CLOCK_TIME)
+                                         or not np.any(eps > 0))
 
 
 QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack
