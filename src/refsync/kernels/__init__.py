@@ -24,8 +24,18 @@ kernel and wrap its output arrays in result objects. Modules:
     The curve-intensity estimators E[Z(A_i, I)] (exact crossings and quadrature per cell, the
     paper's sample counting, dense evaluation of a trajectory) of
     :mod:`refsync.analysis.intensity`.
+``layout``
+    The packed arrays the simulation kernels take (case table, stage table, controller and
+    remedy parameters, per-trajectory state block, event buffers) and their column constants.
+``rack``
+    Closed forms of a mode with the compressor rack (alpha(0) = 0 limits) and the
+    neutral-zone controller's next stage change.
+``summaries``
+    Streaming reducers that fold the event buffers into fixed-size per-trajectory summaries
+    (valve time integrals, episode peaks, dwell runs) as the simulation runs.
 ``plant_arrays``
-    The packed plant the intensity kernels take, with its column constants.
+    The packed plant the intensity kernels take (the first 8 columns of ``layout``'s case
+    table, and one stage row as the manifold).
 
 Conventions for packed arrays
 -----------------------------
@@ -42,7 +52,6 @@ Conventions for packed arrays
   0-based (1-based in event tables).
 * Outputs are written into arrays the caller allocates (grids, buffers, counters); a kernel
   allocates only small per-trajectory scratch.
-* As of this note the simulation kernels (``ensemble``, ``queue``) still take one argument
-  per coefficient; issue 10 (item 5) moves them to packed tables with the same column
-  indices.
+* The simulation kernels (``ensemble``, ``queue``) take the tables of ``layout``, whose case
+  columns 0..7 equal ``plant_arrays``'s (plus CASE_EPS).
 """

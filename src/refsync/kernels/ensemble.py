@@ -429,11 +429,14 @@ def run_ensemble(t_stop, times, options, cs, stages, control, x, valve, clock_st
         if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
             continue
         counts[r, CNT_STATUS] = RUNNING
+        # np.int64(r): prange's index is unsigned in the loop body, and the callee would be
+        # compiled a second time for it (benchmarks/cold_start.py --profile).
         if options[OPT_METHOD] == METHOD_EXACT:
-            run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
-                          counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count)
+            run_one_exact(np.int64(r), t_stop, times, options, cs, stages, control, x, valve,
+                          clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                          sm_count)
         else:
-            run_one_sampled(r, t_stop, times, options, cs, stages, control, x, valve,
+            run_one_sampled(np.int64(r), t_stop, times, options, cs, stages, control, x, valve,
                             clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x,
                             sm_v, sm_count)
 

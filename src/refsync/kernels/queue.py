@@ -720,8 +720,10 @@ def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x
         if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
             continue
         counts[r, CNT_STATUS] = RUNNING
-        run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
-                      clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+        # np.int64(r): prange's index is unsigned in the loop body, and run_one_queue would be
+        # compiled a second time for it (-37 % cold compile, benchmarks/cold_start.py --profile).
+        run_one_queue(np.int64(r), t_stop, times, options, cs, stages, control, group, kg, x,
+                      valve, clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
                       sm_count, qstats)
 
 
