@@ -34,10 +34,13 @@ SHORT_HELP = {
     "basin": "Which initial temperatures synchronize, and how fast.",
     "simulate": "Simulate trajectories, with or without switching noise.",
     "bench": "Kernel speed in events per second, compile time apart.",
-    "prevalence": "The share of synchronized pressure peaks f(eps), with CIs.",
+    "prevalence": "A synchronization measure f(eps), with confidence intervals.",
+    "costs": "Compressor starts, pressure, food temperatures, with CIs.",
     "reproduce": "The paper's Fig. 4 and f(eps), with a report of each claim.",
     "sweep": "f(eps) over a grid, on a Dask cluster, into a resumable store.",
     "sweep-plot": "Plot f against eps from a sweep's store.",
+    "check-config": "Check a plant file and print the plant it describes.",
+    "design": "Compare remedies against synchronization by what they cost.",
 }
 
 
