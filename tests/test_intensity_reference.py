@@ -89,7 +89,7 @@ def test_grids_equal_the_stored_ones(stored, name):
 def test_kernels_read_the_case_table_by_its_column_constants(stored):
     """The packed plant: columns named by the constants hold Plant.as_arrays(); a table with
     a further column (as the simulation kernels' may have) gives the same states."""
-    from refsync.kernels import plant_arrays as pa
+    from refsync.kernels import layout as pa
     from refsync.kernels.intensity import dense_kernel
     run, plant, _, _ = _case(stored, "physical_noisy")
     cases, manifold = pa.case_table(plant), pa.manifold_array(plant)

@@ -113,10 +113,7 @@ def pack_plant(plant: Plant, eps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The plant as the kernels' packed arrays (:mod:`refsync.kernels.layout`): the per-case
     table ``cases`` [N, CASE_COLS], the per-stage table ``stages`` [K + 1, STAGE_COLS] (one
     row, the fixed (alpha, beta), without a rack) and the controller ``control`` [CTRL_COLS]."""
-    arr = plant.as_arrays()
-    cases = np.empty((plant.n_cases, LY.CASE_COLS))
-    for col, name in enumerate(LY.CASE_COLUMNS):
-        cases[:, col] = eps if name == "eps" else arr[name]
+    cases = LY.case_table(plant, eps)
     control = np.zeros(LY.CTRL_COLS)
     control[[LY.CTRL_P_ON, LY.CTRL_P_OFF]] = math.inf, -math.inf
     rack = plant.compressor
@@ -129,7 +126,7 @@ def pack_plant(plant: Plant, eps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         control[LY.CTRL_P_ON] = rack.p_on
         control[LY.CTRL_P_OFF] = rack.p_off
         control[LY.CTRL_MIN_STEP] = rack.min_step_s
-    return np.ascontiguousarray(cases), np.ascontiguousarray(stages), control
+    return cases, np.ascontiguousarray(stages), control
 
 
 def _initial_stages(plant: Plant, stages, n: int) -> np.ndarray:

@@ -54,7 +54,7 @@ Both return the mean over trajectories (the paper's (1/n) sum_j). Cells are half
 counted but reported as the attribute ``outside``.
 
 The compiled estimators are in :mod:`refsync.kernels.intensity`; this module checks the input,
-packs the plant (:mod:`refsync.kernels.plant_arrays`) and the event table into arrays, and wraps the
+packs the plant (:mod:`refsync.kernels.layout`) and the event table into arrays, and wraps the
 kernels' grids in xarray objects.
 """
 from __future__ import annotations
@@ -69,7 +69,7 @@ from .. import validation as v
 from ..errors import InputError
 from ..kernels.intensity import (dense_kernel, exact_generic_kernel, exact_intensity_kernel,
                                  samples_intensity_kernel)
-from ..kernels.plant_arrays import case_table, manifold_array
+from ..kernels.layout import case_table, manifold_array
 from ..model.parameters import CaseParameters, Plant
 
 QUANTITIES = ("arclength", "time")

@@ -25,7 +25,7 @@ kernel and wrap its output arrays in result objects. Modules:
     paper's sample counting, dense evaluation of a trajectory) of
     :mod:`refsync.analysis.intensity`.
 ``layout``
-    The packed arrays the simulation kernels take (case table, stage table, controller and
+    The packed arrays the simulation and curve-intensity kernels take (case table, stage table, controller and
     remedy parameters, per-trajectory state block, event buffers) and their column constants.
 ``rack``
     Closed forms of a mode with the compressor rack (alpha(0) = 0 limits) and the
@@ -33,16 +33,14 @@ kernel and wrap its output arrays in result objects. Modules:
 ``summaries``
     Streaming reducers that fold the event buffers into fixed-size per-trajectory summaries
     (valve time integrals, episode peaks, dwell runs) as the simulation runs.
-``plant_arrays``
-    The packed plant the intensity kernels take (the first 8 columns of ``layout``'s case
-    table, and one stage row as the manifold).
 
 Conventions for packed arrays
 -----------------------------
 * The plant is passed as a per-case table ``cases`` float64 [N, CASE_COLS] (row i = case
   i + 1; columns CASE_A, CASE_B, CASE_K, CASE_G, CASE_F, CASE_M, CASE_TL, CASE_TU holding a, b,
   k = a + c, g = d, f = b + e, m, T_l, T_u) and a manifold array float64 [2]
-  (MANIFOLD_ALPHA, MANIFOLD_BETA) = (alpha, beta); see :mod:`refsync.kernels.plant_arrays`,
+  (MANIFOLD_ALPHA, MANIFOLD_BETA) = (alpha, beta), plus CASE_EPS (eps) for the simulation
+  kernels; see :mod:`refsync.kernels.layout`,
   whose ``case_table(plant)`` and ``manifold_array(plant)`` build them. Kernels index columns
   only through the named constants (module globals, compiled in as constants), never by bare
   numbers, so a column can be added without touching them.
@@ -52,6 +50,7 @@ Conventions for packed arrays
   0-based (1-based in event tables).
 * Outputs are written into arrays the caller allocates (grids, buffers, counters); a kernel
   allocates only small per-trajectory scratch.
-* The simulation kernels (``ensemble``, ``queue``) take the tables of ``layout``, whose case
-  columns 0..7 equal ``plant_arrays``'s (plus CASE_EPS).
+* The simulation kernels (``ensemble``, ``queue``) take the whole case table (with
+  CASE_EPS), the stage table and the controller; the intensity kernels read the case columns
+  before CASE_EPS and one stage row (MANIFOLD_ALPHA, MANIFOLD_BETA).
 """

@@ -1,7 +1,8 @@
 """Compiled kernels of the curve intensity (:mod:`refsync.analysis.intensity`).
 
-The plant comes as the packed arrays of :mod:`refsync.kernels.plant_arrays`: ``cases`` (N, 8) with
-columns CASE_A ... CASE_TU and ``manifold`` (alpha, beta). The event table comes in the
+The plant comes as the packed arrays of :mod:`refsync.kernels.layout`: ``cases``
+(N, CASE_COLS), of which the columns CASE_A ... CASE_TU are read, and ``manifold`` (alpha,
+beta). The event table comes in the
 compressed-row form of ``analysis.intensity._events_arrays``: trajectory r's events are rows
 off[r] <= e < off[r + 1] of ``ev_t`` (s), ``ev_case`` (0-based), ``ev_valve`` (the case's new
 delta) and ``ev_x`` (state T_1 ... T_N, P after the event). A coordinate index c is 0..N-1 for
@@ -17,7 +18,7 @@ import numpy as np
 from numba import njit, prange
 
 from .flows import open_critical, pressure, rate, temp
-from .plant_arrays import (CASE_A, CASE_B, CASE_F, CASE_G, CASE_K, CASE_M, MANIFOLD_ALPHA,
+from .layout import (CASE_A, CASE_B, CASE_F, CASE_G, CASE_K, CASE_M, MANIFOLD_ALPHA,
                      MANIFOLD_BETA)
 
 # Gauss-Kronrod (3, 7): Kronrod nodes on [-1, 1] (the Gauss-3 nodes are 0 and +-XK7[1]).
@@ -623,7 +624,7 @@ def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, i
     event off[r] + q - 1 in its recorded state with the valves after it, and ends at the next
     event (t_end after the last). Only the part inside [t_lo, t_hi] (s) counts. ev_case is
     0-based. cx, cy: the plane's coordinates; ex, ey: its cell edges; cases, manifold: the
-    plant (:mod:`refsync.kernels.plant_arrays`). Segments whose exponential form is ill-conditioned
+    plant (:mod:`refsync.kernels.layout`). Segments whose exponential form is ill-conditioned
     are skipped and counted in n_generic[r], for :func:`exact_generic_kernel`.
     """
     N = init_x.shape[1] - 1

@@ -79,6 +79,8 @@ CASE_COLUMNS = ("a", "b", "k", "g", "f", "m", "T_l", "T_u", "eps")
 
 STAGE_ALPHA, STAGE_BETA = 0, 1
 STAGE_COLS = 2
+# The curve-intensity kernels take one stage row, the manifold (alpha, beta) of a mode.
+MANIFOLD_ALPHA, MANIFOLD_BETA, MANIFOLD_COLS = STAGE_ALPHA, STAGE_BETA, STAGE_COLS
 
 CTRL_P_ON, CTRL_P_OFF, CTRL_MIN_STEP = 0, 1, 2
 CTRL_REMEDY, CTRL_REM_LEVEL, CTRL_REM_OVER = 3, 4, 5
@@ -99,3 +101,25 @@ EV_T = 0
 EVI_J, EVI_CASE, EVI_VALVE, EVI_STAGES = 0, 1, 2, 3
 EVI_COLS = 4
 RACK_CASE = -1  # EVI_CASE of a stage change (case 0 in the event table)
+
+
+def case_table(plant, eps=0.0):
+    """The per-case table ``cases`` float64 [N, CASE_COLS] of a plant (a
+    :class:`refsync.model.Plant` or anything with ``as_arrays()``); column CASE_EPS holds
+    ``eps`` (degrees C, one value or one per case). The curve-intensity kernels read the
+    columns before CASE_EPS only."""
+    import numpy as np
+    arr = plant.as_arrays()
+    cases = np.empty((len(arr["a"]), CASE_COLS), dtype=np.float64)
+    for col, name in enumerate(CASE_COLUMNS):
+        cases[:, col] = eps if name == "eps" else arr[name]
+    return np.ascontiguousarray(cases)
+
+
+def manifold_array(plant):
+    """The fixed-capacity manifold (alpha 1/s, beta bar/s) as a float64 [MANIFOLD_COLS]."""
+    import numpy as np
+    out = np.empty(MANIFOLD_COLS, dtype=np.float64)
+    out[MANIFOLD_ALPHA] = float(plant.alpha)
+    out[MANIFOLD_BETA] = float(plant.beta)
+    return out
