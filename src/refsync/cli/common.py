@@ -62,6 +62,22 @@ def load_plant_file(path, source: str):
     return plant
 
 
+def check_ensemble(plant, n, t_end, burn_in, seed, threads, init):
+    """The ensemble flags of prevalence, costs and design (--n, --t-end, --burn-in, --seed,
+    --threads, --init) checked and converted: (n, t_end s, burn_in s, seed, threads or None,
+    init as a list T_1..T_N, P or None)."""
+    n = v.as_int(n, "--n", 1, 10_000_000)
+    t_end = horizon(t_end)
+    burn_in = v.in_range(burn_in, "--burn-in", 0.0, t_end, hi_open=True)
+    seed = v.as_int(seed, "--seed", 0)
+    threads = None if threads is None else v.as_int(threads, "--threads", 1, 1024)
+    if init is not None:
+        from ..simulation import validate_init
+        init = v.float_list(init, "--init", plant.n_cases + 1)
+        validate_init(plant, [init], source="--init")
+    return n, t_end, burn_in, seed, threads, init
+
+
 def noise_options(f):
     """--epsilon, --clock, --method, --dt."""
     @click.option("--epsilon", default="0", metavar="EPS",

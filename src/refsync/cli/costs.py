@@ -6,7 +6,7 @@ from .. import validation as v
 from ..analysis.costs import costs_curve
 from ..analysis.prevalence import CI_METHODS, validate_epsilons
 from ..noise.thickening import CLOCKS, METHODS
-from .common import echo_json, horizon, make_noise, plant_options
+from .common import check_ensemble, echo_json, make_noise, plant_options
 
 
 @click.command("costs")
@@ -42,15 +42,8 @@ def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, ci
     dt = make_noise("0", clock, method, dt).dt
     v.choice(ci_method, "--ci", CI_METHODS)
     eps = validate_epsilons(epsilon, plant, "--epsilon")
-    n = v.as_int(n, "--n", 1, 10_000_000)
-    t_end = horizon(t_end)
-    burn_in = v.in_range(burn_in, "--burn-in", 0.0, t_end, hi_open=True)
-    seed = v.as_int(seed, "--seed", 0)
-    threads = None if threads is None else v.as_int(threads, "--threads", 1, 1024)
-    if init is not None:
-        from ..simulation import validate_init
-        init = v.float_list(init, "--init", plant.n_cases + 1)
-        validate_init(plant, [init], source="--init")
+    n, t_end, burn_in, seed, threads, init = check_ensemble(plant, n, t_end, burn_in, seed,
+                                                            threads, init)
     results = costs_curve(plant, eps, clock=clock, n=n, t_end=t_end, seed=seed, init=init,
                           burn_in=burn_in, threads=threads, method=method, dt=dt,
                           ci_method=ci_method, source="--epsilon")

@@ -4,7 +4,7 @@ import click
 from .. import validation as v
 from ..analysis.design import DEFAULT_COST, STRATEGIES, SYNC_METRICS
 from ..noise.thickening import CLOCKS, METHODS
-from .common import echo_json, horizon, make_noise, plant_options, progress_wanted
+from .common import check_ensemble, echo_json, make_noise, plant_options, progress_wanted
 
 
 @click.command("design")
@@ -66,21 +66,14 @@ def command(plant, strategies, targets, cost, metric, epsilon, clock, method, dt
         v.fail("--strategy", None, "at least one NAME=LO:HI:COUNT, NAME one of "
                + ", ".join(STRATEGIES))
     noise = make_noise(epsilon, clock, method, dt)
-    n = v.as_int(n, "--n", 1, 10_000_000)
-    t_end = horizon(t_end)
-    burn_in = v.in_range(burn_in, "--burn-in", 0.0, t_end, hi_open=True)
-    seed = v.as_int(seed, "--seed", 0)
-    threads = None if threads is None else v.as_int(threads, "--threads", 1, 1024)
+    n, t_end, burn_in, seed, threads, init = check_ensemble(plant, n, t_end, burn_in, seed,
+                                                            threads, init)
     workers = None if workers is None else v.as_int(workers, "--workers", 1, 4096)
     if store is None:
         for flag, value in (("--scheduler", scheduler), ("--workers", workers),
                             ("--chunk", chunk)):
             if value is not None:
                 v.fail(flag, value, f"{flag} only with --store DIR", "given without --store")
-    if init is not None:
-        from ..simulation import validate_init
-        init = v.float_list(init, "--init", plant.n_cases + 1)
-        validate_init(plant, [init], source="--init")
     out_dir = None if out is None else check_outputs(out, overwrite)
     say = None
     if progress_wanted() and not as_json:

@@ -10,7 +10,7 @@ from ..analysis.prevalence import CI_METHODS, prevalence_curve, validate_epsilon
 from ..analysis.sync import METRIC_UNITS, METRICS
 from ..noise.thickening import CLOCKS, METHODS
 from ..results.io import check_overwrite
-from .common import echo_json, horizon, make_noise, plant_options, progress_wanted
+from .common import check_ensemble, echo_json, make_noise, plant_options, progress_wanted
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -61,17 +61,10 @@ def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, me
     v.choice(metric, "--metric", METRICS)
     v.choice(ci_method, "--ci", CI_METHODS)
     eps = validate_epsilons(epsilon, plant, "--epsilon")
-    n = v.as_int(n, "--n", 1, 10_000_000)
-    t_end = horizon(t_end)
-    burn_in = v.in_range(burn_in, "--burn-in", 0.0, t_end, hi_open=True)
-    seed = v.as_int(seed, "--seed", 0)
-    threads = None if threads is None else v.as_int(threads, "--threads", 1, 1024)
+    n, t_end, burn_in, seed, threads, init = check_ensemble(plant, n, t_end, burn_in, seed,
+                                                            threads, init)
     if plant.n_cases < 2:
         v.fail("--cases", plant.n_cases, "at least 2 display cases", "too few")
-    if init is not None:
-        from ..simulation import validate_init
-        init = v.float_list(init, "--init", plant.n_cases + 1)
-        validate_init(plant, [init], source="--init")
     if plot_path is not None:
         plot_path = _check_plot_path(plot_path, overwrite)
     from tqdm import tqdm
