@@ -54,3 +54,33 @@ Conventions for packed arrays
   CASE_EPS), the stage table and the controller; the intensity kernels read the case columns
   before CASE_EPS and one stage row (MANIFOLD_ALPHA, MANIFOLD_BETA).
 """
+
+import hashlib as _hashlib
+import os as _os
+from pathlib import Path as _Path
+
+
+def _numba_cache_dir(folder=None) -> str:
+    """Where numba caches the compiled kernels: a folder named after a hash of every source
+    file of this package, ``$XDG_CACHE_HOME/refsync/numba-<hash>`` (``~/.cache`` without it).
+
+    Why: numba's ``cache=True`` checks only the compiled function's own source file, so a
+    change in a callee defined in another file (``flows.py``, ``hazard.py``, ...) would
+    silently reuse stale machine code. Any change to any kernel file here gives a new folder.
+    A ``NUMBA_CACHE_DIR`` set by the user is kept as it is. ``folder``: the package folder
+    to hash (default this one; tests hash a copy)."""
+    digest = _hashlib.sha256()
+    for path in sorted(_Path(folder or _Path(__file__).parent).glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
+    return _os.path.join(base, "refsync", f"numba-{digest.hexdigest()[:16]}")
+
+
+if not _os.environ.get("NUMBA_CACHE_DIR"):
+    # Through the environment (not numba.config alone): numba's compiler re-reads NUMBA_*
+    # variables, and worker processes inherit them.
+    _os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
+    import numba.core.config as _numba_config
+    _numba_config.reload_config()
+
