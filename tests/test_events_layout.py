@@ -82,10 +82,58 @@ def test_narrow_for_the_paper_pair_and_auto_layout():
     assert EV.resolve_layout("auto", EV.WIDE_MAX_CASES + 1) == "narrow"
     with pytest.raises(InputError, match="argument layout"):
         refsync.simulate(plant, 10.0, [[0.0, 2.5, 0.068]], layout="tall")
-    # A compressor rack (stage changes move P): wide only, until the replay knows the stages.
-    assert EV.resolve_layout("auto", 100, rack=True) == "wide"
-    with pytest.raises(InputError, match="compressor rack"):
-        EV.resolve_layout("narrow", 100, "--layout", rack=True)
+    # A compressor rack: both layouts, auto by N as without one.
+    assert EV.resolve_layout("auto", 100, rack=True) == "narrow"
+    assert EV.resolve_layout("auto", 8, rack=True) == "wide"
+    assert EV.resolve_layout("narrow", 8, "--layout", rack=True) == "narrow"
+
+
+@pytest.fixture(scope="module")
+def rack_pair():
+    """The store preset (8 cases on a 4-stage rack) recorded wide (with samples) and narrow,
+    from a spread start: the stages go through every count, 0 (P rising linearly) included."""
+    plant = refsync.preset("store")
+    N = plant.n_cases
+    x0 = [c.T_l + (c.T_u - c.T_l) * ((3 * i) % N) / N for i, c in enumerate(plant.cases)] + [1.0]
+    kw = dict(noise=refsync.NoiseSpec(0.1), n=2, seed=3, threads=1, progress=False)
+    wide = refsync.simulate(plant, 2e4, [x0], layout="wide", sample_dt=37.0, **kw)
+    narrow = refsync.simulate(plant, 2e4, [x0], layout="narrow", **kw)
+    return plant, wide, narrow
+
+
+def test_narrow_record_with_a_compressor_rack(rack_pair):
+    plant, wide, narrow = rack_pair
+    stages = wide.events["stages"].to_numpy()
+    assert set(range(plant.compressor.stages)) <= set(stages.tolist())  # 0 stages included
+    assert narrow.provenance["layout"] == "narrow"
+    from_wide = EV.narrow_from_wide(wide.events, plant.n_cases)
+    assert list(from_wide.columns) == list(narrow.events.columns)
+    for col in ("trajectory", "j", "case", "valve", "stages"):
+        assert (from_wide[col].to_numpy() == narrow.events[col].to_numpy()).all(), col
+    assert np.abs(from_wide["t"] - narrow.events["t"]).max() < TOL
+    rows = narrow.events["case"].to_numpy() > 0
+    assert np.isnan(narrow.events["T"].to_numpy()[~rows]).all()
+    assert np.abs(from_wide["T"][rows] - narrow.events["T"][rows]).max() < TOL
+    assert np.abs(from_wide["P"] - narrow.events["P"]).max() < TOL
+
+
+def test_state_at_with_a_compressor_rack(rack_pair):
+    plant, wide, narrow = rack_pair
+    S = wide.samples
+    zero_stage = 0
+    for r in range(2):
+        ev = narrow.events[narrow.events["trajectory"] == r]
+        for k in range(0, S.sizes["time"], 7):
+            t = float(S["time"][k])
+            x, valves = narrow.state_at(r, t)
+            ref = np.r_[S["T"].values[r, k], S["P"].values[r, k]]
+            assert np.abs(x - ref).max() < TOL, (r, t)
+            assert (valves == S["valve"].values[r, k]).all()
+            before = ev[ev["t"] <= t]
+            zero_stage += int(len(before) and before["stages"].iloc[-1] == 0)
+    assert zero_stage > 0  # some sample times fall in a mode with no stage running
+    x, _ = wide.state_at(1, 1.5e4)  # the wide record gives the same
+    assert np.abs(x - narrow.state_at(1, 1.5e4)[0]).max() < TOL
 
 
 def test_extra_columns_are_carried_and_stage_rows_have_no_temperature():

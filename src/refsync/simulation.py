@@ -340,7 +340,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
 
     events = _events_frame(chunks, N, record_states, has_rack)
     if narrow:
-        events = EV.add_switching_state(events, plant, init_x, init_v, t0)
+        events = EV.add_switching_state(events, plant, init_x, init_v, t0,
+                                        start_stages if has_rack else None)
     samples = None
     if sdt > 0:
         samples = _samples_dataset(samples_x, samples_v, t0, sdt, n_samples)

@@ -13,7 +13,8 @@ Two layouts of :attr:`SimulationResult.events` (one row per switching):
 
 ``auto`` picks ``wide`` for at most :data:`WIDE_MAX_CASES` cases and ``narrow`` above. The
 narrow record loses nothing: :func:`state_at` recovers every case's temperature, P and valves
-at any time from it, the initial state and the plant, by the closed-form flows of each mode.
+(and, with a compressor rack, the running stages) at any time from it, the initial state and
+the plant, by the closed-form flows of each mode.
 
 How the narrow columns are computed: the kernel runs without recording states (its buffers
 then hold t, j, case and valve only, O(events) memory), and :func:`add_switching_state`
@@ -26,9 +27,17 @@ replays each trajectory's switchings in order with the closed forms. Between swi
                  Z_k(s) = int_0^s exp(-k (s - u)) P(u) du          (k = a + c, g = d, f = b + e)
 
 so one running scalar Z per distinct open-valve rate k (one for identical cases) is updated at
-each switching, and a case's temperature is needed only at its own switchings: the replay
+each switching, and a case's temperature is needed only at its own switching: the replay
 costs O(events x distinct k), not O(N x events). Its values agree with the kernel's own
 recorded states to about 1e-12 (``tests/test_events_layout.py`` checks 1e-9).
+
+With a compressor rack (issue 10) the manifold's (alpha, beta) are those of the stages
+running, which the record's ``stages`` column gives after every row (a stage change is a row
+with ``case = 0``), starting from the run's initial stages. With no stage running alpha = 0
+and P rises linearly, P(s) = P0 + c s with c = beta(0) + sum_i m_i delta_i, so that
+``Z_k(s) = exp(-k s) Z_k(0) + P0 (1 - exp(-k s)) / k + c chi(k, s)`` with
+``chi(k, s) = int_0^s exp(-k (s - u)) u du`` (the alpha -> 0 limit of the general form, the
+same as ``kernels/rack.py``).
 """
 from __future__ import annotations
 
@@ -46,15 +55,9 @@ BASE_COLUMNS = ["trajectory", "t", "j", "case", "valve"]
 
 def resolve_layout(layout: str, n_cases: int, source: str = "argument layout",
                    rack: bool = False) -> str:
-    """``wide`` or ``narrow`` for ``layout`` in :data:`LAYOUTS` and a plant of ``n_cases``.
-    With a compressor rack (``rack``) the narrow columns cannot be computed by the replay yet
-    (P then depends on the running stages), so ``auto`` gives ``wide`` and ``narrow`` fails."""
+    """``wide`` or ``narrow`` for ``layout`` in :data:`LAYOUTS` and a plant of ``n_cases``
+    (``rack``: whether it has a compressor rack; both layouts support it)."""
     layout = v.choice(layout, source, LAYOUTS)
-    if rack:
-        if layout == "narrow":
-            v.fail(source, layout, "wide or auto for a plant with a compressor rack (the narrow "
-                   "layout does not support stage changes yet)", "not supported")
-        return "wide"
     if layout == "auto":
         return "wide" if n_cases <= WIDE_MAX_CASES else "narrow"
     return layout
@@ -66,17 +69,28 @@ def layout_of(events: pd.DataFrame) -> str:
 
 
 class _Coefficients:
-    """Per-case plain arrays of a plant (from a Plant or a provenance dict)."""
+    """Per-case plain arrays of a plant (from a Plant or a provenance dict), and the manifold's
+    (alpha 1/s, beta bar/s) per number of running stages (one row without a rack)."""
 
     def __init__(self, plant):
+        from ..model.compressor import Compressor
         if isinstance(plant, dict):
             cases = plant["cases"]
             get = lambda key: np.array([float(c[key]) for c in cases])  # noqa: E731
             self.alpha, self.beta = float(plant["alpha"]), float(plant["beta"])
+            rack = plant.get("compressor")
+            rack = Compressor(**rack) if rack is not None else None
         else:
             cases = plant.cases
             get = lambda key: np.array([float(getattr(c, key)) for c in cases])  # noqa: E731
             self.alpha, self.beta = float(plant.alpha), float(plant.beta)
+            rack = plant.compressor
+        self.rack = rack
+        if rack is None:
+            self.stage_alpha, self.stage_beta = [self.alpha], [self.beta]
+        else:
+            self.stage_alpha = [float(rack.alpha(i)) for i in range(rack.stages + 1)]
+            self.stage_beta = [float(rack.beta(i)) for i in range(rack.stages + 1)]
         self.a, self.b, self.m = get("a"), get("b"), get("m")
         self.k = self.a + get("c")
         self.g = get("d")
@@ -84,6 +98,30 @@ class _Coefficients:
         self.N = len(self.a)
         self.k_values, self.group = np.unique(self.k, return_inverse=True)
         self.group = self.group.astype(np.int64)
+
+
+def _lin_int(k: float, s: float) -> float:
+    """chi(k, s) = int_0^s exp(-k (s - u)) u du = (s - (1 - exp(-k s)) / k) / k, by its series
+    for small k s (no cancellation; as ``kernels/rack.lin_int``)."""
+    x = k * s
+    if abs(x) < 0.1:
+        term = acc = 0.5
+        for n in range(3, 15):
+            term *= -x / n
+            acc += term
+        return s * s * acc
+    return (s - (-math.expm1(-x)) / k) / k
+
+
+def _segment_linear(c: float, P0: float, k, s: float):
+    """No stage running (alpha = 0): P(s) = P0 + c s and the weights of Z as in
+    :func:`_segment` (k a float or an array)."""
+    ks = np.atleast_1d(np.asarray(k, dtype=float))
+    ek = np.exp(-ks * s)
+    w = np.array([P0 * (-math.expm1(-kk * s)) / kk + c * _lin_int(kk, s) for kk in ks])
+    if np.ndim(k) == 0:
+        return P0 + c * s, float(ek[0]), float(w[0])
+    return P0 + c * s, ek, w
 
 
 def _segment(alpha: float, Pinf: float, P0: float, k: np.ndarray, s: float):
@@ -115,10 +153,13 @@ def _segment_scalar(alpha: float, Pinf: float, P0: float, k: float, s: float):
 class _Replay:
     """The state of one trajectory advanced switching by switching (see the module docstring)."""
 
-    def __init__(self, coef: _Coefficients, x0, d0, t0: float):
+    def __init__(self, coef: _Coefficients, x0, d0, t0: float, stages: int | None = None):
         self.c = coef
         N = coef.N
         self.t = float(t0)
+        # running stages (the row of coef.stage_alpha; 0 without a rack)
+        self.stage = 0 if coef.rack is None else int(
+            coef.rack.start_stages if stages is None else stages)
         self.P = float(x0[N])
         self.valve = np.asarray(d0, dtype=np.int64).copy()
         self.msum = float(np.dot(coef.m, self.valve))
@@ -134,12 +175,23 @@ class _Replay:
         if s <= 0.0:
             return
         c = self.c
-        Pinf = (c.beta + self.msum) / c.alpha
+        alpha = c.stage_alpha[self.stage]
+        forcing = c.stage_beta[self.stage] + self.msum
+        if alpha == 0.0:  # no stage running: P rises linearly
+            k = self.k_single if self.k_single is not None else c.k_values
+            self.P, ek, w = _segment_linear(forcing, self.P, k, s)
+            if self.k_single is not None:
+                self.Z[0] = ek * self.Z[0] + w
+            else:
+                self.Z = ek * self.Z + w
+            self.t = t
+            return
+        Pinf = forcing / alpha
         if self.k_single is not None:
-            self.P, ek, w = _segment_scalar(c.alpha, Pinf, self.P, self.k_single, s)
+            self.P, ek, w = _segment_scalar(alpha, Pinf, self.P, self.k_single, s)
             self.Z[0] = ek * self.Z[0] + w
         else:
-            self.P, ek, w = _segment(c.alpha, Pinf, self.P, c.k_values, s)
+            self.P, ek, w = _segment(alpha, Pinf, self.P, c.k_values, s)
             self.Z = ek * self.Z + w
         self.t = t
 
@@ -172,15 +224,14 @@ class _Replay:
         return np.array([self.temperature(q) for q in range(self.c.N)] + [self.P])
 
 
-def _check_supported(events: pd.DataFrame) -> None:
-    if "stages" in events.columns:
-        v.fail("events column stages", "present", "an event record without compressor stage "
-               "changes (state recovery with a compressor rack is not implemented yet)",
-               "not supported")
+def _initial_stage(coef: _Coefficients, init_stages, r: int):
+    if coef.rack is None or init_stages is None:
+        return None
+    return int(np.ravel(init_stages)[r] if np.size(init_stages) > 1 else np.ravel(init_stages)[0])
 
 
-def add_switching_state(events: pd.DataFrame, plant, init, init_valves, t0: float = 0.0
-                        ) -> pd.DataFrame:
+def add_switching_state(events: pd.DataFrame, plant, init, init_valves, t0: float = 0.0,
+                        init_stages=None) -> pd.DataFrame:
     """The narrow layout from a record without states: adds ``T`` (the switching case's
     temperature, degrees C) and ``P`` (bar) by replaying each trajectory with the closed forms.
 
@@ -191,8 +242,9 @@ def add_switching_state(events: pd.DataFrame, plant, init, init_valves, t0: floa
     plant : the :class:`~refsync.model.parameters.Plant`, or its ``to_dict()``.
     init, init_valves : initial states (n, N + 1) and valves (n, N) of the trajectories.
     t0 : s, start of the horizon.
+    init_stages : with a compressor rack, the stages running at t0 per trajectory (n,) (default
+        the rack's ``start_stages``); the ``stages`` column gives them after every row.
     """
-    _check_supported(events)
     coef = _Coefficients(plant)
     n_rows = len(events)
     T_col = np.full(n_rows, np.nan)
@@ -201,16 +253,19 @@ def add_switching_state(events: pd.DataFrame, plant, init, init_valves, t0: floa
     t = events["t"].to_numpy(float)
     case = events["case"].to_numpy(np.int64)
     valve = events["valve"].to_numpy(np.int64)
+    stages = events["stages"].to_numpy(np.int64) if "stages" in events.columns else None
     bounds = np.searchsorted(tr, np.arange(len(init) + 1)) if n_rows else []
     for r in range(len(init) if n_rows else 0):
         lo, hi = bounds[r], bounds[r + 1]
         if lo == hi:
             continue
-        rep = _Replay(coef, init[r], init_valves[r], t0)
+        rep = _Replay(coef, init[r], init_valves[r], t0, _initial_stage(coef, init_stages, r))
         for e in range(lo, hi):
             rep.advance(t[e])
             if case[e] > 0:
                 T_col[e] = rep.switch(case[e] - 1, valve[e])
+            if stages is not None:
+                rep.stage = int(stages[e])
             P_col[e] = rep.P
     out = events.drop(columns=[c for c in events.columns if c.startswith("T_") or c == "P"])
     out["T"] = T_col
@@ -258,11 +313,12 @@ def state_at(result, trajectory: int, t: float, plant=None):
     t = v.in_range(t, "argument t", t0, t_end)
     coef = _Coefficients(plant if plant is not None else p["plant"])
     ev = result.events
-    _check_supported(ev)
     ev = ev[ev["trajectory"].to_numpy() == trajectory]
     ev = ev[ev["t"].to_numpy(float) <= t]
     narrow = layout_of(ev) == "narrow"
-    rep = _Replay(coef, result.init[trajectory], result.init_valves[trajectory], t0)
+    rep = _Replay(coef, result.init[trajectory], result.init_valves[trajectory], t0,
+                  _initial_stage(coef, result.init_stages, trajectory))
+    stages = ev["stages"].to_numpy(np.int64) if "stages" in ev.columns else None
     times = ev["t"].to_numpy(float)
     cases = ev["case"].to_numpy(np.int64)
     valves = ev["valve"].to_numpy(np.int64)
@@ -278,6 +334,8 @@ def state_at(result, trajectory: int, t: float, plant=None):
             rep.P = float(P[e])  # re-anchor on the recorded pressure
         if cases[e] > 0:
             rep.switch(cases[e] - 1, valves[e], T_sw[e] if P is not None else None)
+        if stages is not None:
+            rep.stage = int(stages[e])
     rep.advance(t)
     return rep.state(), rep.valve.astype(np.int8)
 
