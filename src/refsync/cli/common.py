@@ -62,6 +62,48 @@ def load_plant_file(path, source: str):
     return plant
 
 
+def _declare(options):
+    """A decorator that declares the click ``options`` in the order given (top to bottom in
+    --help)."""
+    def decorate(f):
+        for option in reversed(options):
+            f = option(f)
+        return f
+    return decorate
+
+
+def clock_options(clock_help: str = "What the hazard is integrated against"):
+    """--clock, --method, --dt of the ensemble commands (prevalence, costs, design), declared
+    once; the values are checked by :func:`make_noise`."""
+    return _declare([
+        click.option("--clock", default="distance", show_default=True, metavar="NAME",
+                     help=f"{clock_help}: {', '.join(CLOCKS)}."),
+        click.option("--method", default="exact", show_default=True, metavar="NAME",
+                     help=f"{', '.join(METHODS)} (sampled needs --dt)."),
+        click.option("--dt", default=None, metavar="S", help="Sampling step of --method sampled, s."),
+    ])
+
+
+def ensemble_options(*, n: str, t_end: str, per: str, burn_in_help: str, seed_help: str,
+                     init_help: str):
+    """--n, --t-end, --burn-in, --seed, --init of the ensemble commands, declared once with
+    each command's defaults and wording; the values are checked by :func:`check_ensemble`."""
+    return _declare([
+        click.option("--n", "n", default=n, show_default=True, metavar="N",
+                     help=f"Trajectories per {per}."),
+        click.option("--t-end", default=t_end, show_default=True, metavar="S", help="Horizon, s."),
+        click.option("--burn-in", default="0", show_default=True, metavar="S", help=burn_in_help),
+        click.option("--seed", default="1", show_default=True, metavar="INT", help=seed_help),
+        click.option("--init", default=None, metavar="T1,..,TN,P", help=init_help),
+    ])
+
+
+def threads_option(f):
+    """--threads (kernel threads)."""
+    return click.option("--threads", default=None, metavar="K",
+                        help="Kernel threads (default all cores).")(f)
+
+
 def check_ensemble(plant, n, t_end, burn_in, seed, threads, init):
     """The ensemble flags of prevalence, costs and design (--n, --t-end, --burn-in, --seed,
     --threads, --init) checked and converted: (n, t_end s, burn_in s, seed, threads or None,

@@ -5,32 +5,24 @@ import click
 from .. import validation as v
 from ..analysis.costs import costs_curve
 from ..analysis.prevalence import CI_METHODS, validate_epsilons
-from ..noise.thickening import CLOCKS, METHODS
-from .common import check_ensemble, echo_json, make_noise, plant_options
+from .common import (check_ensemble, clock_options, echo_json, ensemble_options, make_noise,
+                     plant_options, threads_option)
 
 
 @click.command("costs")
 @plant_options
 @click.option("--epsilon", default="0,0.1", show_default=True, metavar="E1,E2,..",
               help="Increasing list of noise half-widths, degrees C, each in [0, half the band).")
-@click.option("--clock", default="distance", show_default=True, metavar="NAME",
-              help=f"What the hazard is integrated against: {', '.join(CLOCKS)}.")
-@click.option("--method", default="exact", show_default=True, metavar="NAME",
-              help=f"{', '.join(METHODS)} (sampled needs --dt).")
-@click.option("--dt", default=None, metavar="S", help="Sampling step of --method sampled, s.")
-@click.option("--n", "n", default="10", show_default=True, metavar="N",
-              help="Trajectories per eps.")
-@click.option("--t-end", default="1e5", show_default=True, metavar="S", help="Horizon, s.")
-@click.option("--burn-in", default="0", show_default=True, metavar="S",
-              help="Count only events and time in [S, t_end].")
-@click.option("--seed", default="1", show_default=True, metavar="INT",
-              help="Seed; the same streams at every eps (common random numbers).")
-@click.option("--init", default=None, metavar="T1,..,TN,P",
-              help="Initial state (degrees C, bar); default the synchronized start: every case "
-                   "at T_l, P the orbit's cut-out pressure (no rack) or p_off (rack).")
+@clock_options()
+@ensemble_options(n="10", t_end="1e5", per="eps",
+                  burn_in_help="Count only events and time in [S, t_end].",
+                  seed_help="Seed; the same streams at every eps (common random numbers).",
+                  init_help="Initial state (degrees C, bar); default the synchronized start: "
+                            "every case at T_l, P the orbit's cut-out pressure (no rack) or "
+                            "p_off (rack).")
 @click.option("--ci", "ci_method", default="t", show_default=True, metavar="NAME",
               help="Confidence interval across trajectories: t (Student-t) or bca (bootstrap).")
-@click.option("--threads", default=None, metavar="K", help="Kernel threads (default all cores).")
+@threads_option
 @click.option("--json", "as_json", is_flag=True,
               help="Print a JSON list, one object per eps (keys in docs/compressor.md).")
 def command(plant, epsilon, clock, method, dt, n, t_end, burn_in, seed, init, ci_method, threads,

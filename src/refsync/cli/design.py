@@ -3,8 +3,8 @@ import click
 
 from .. import validation as v
 from ..analysis.design import DEFAULT_COST, STRATEGIES, SYNC_METRICS
-from ..noise.thickening import CLOCKS, METHODS
-from .common import check_ensemble, echo_json, make_noise, plant_options, progress_wanted
+from .common import (check_ensemble, clock_options, echo_json, ensemble_options, make_noise,
+                     plant_options, progress_wanted, threads_option)
 
 
 @click.command("design")
@@ -24,22 +24,12 @@ from .common import check_ensemble, echo_json, make_noise, plant_options, progre
 @click.option("--epsilon", default="0", show_default=True, metavar="EPS",
               help="Base switching noise, degrees C, of every setting (the noise remedy "
                    "replaces it by its level).")
-@click.option("--clock", default="distance", show_default=True, metavar="NAME",
-              help=f"Clock of the noise: {', '.join(CLOCKS)}.")
-@click.option("--method", default="exact", show_default=True, metavar="NAME",
-              help=f"{', '.join(METHODS)} (sampled needs --dt).")
-@click.option("--dt", default=None, metavar="S", help="Sampling step of --method sampled, s.")
-@click.option("--n", "n", default="20", show_default=True, metavar="N",
-              help="Trajectories per setting.")
-@click.option("--t-end", default="2e5", show_default=True, metavar="S", help="Horizon, s.")
-@click.option("--burn-in", default="0", show_default=True, metavar="S",
-              help="Count only [S, t_end].")
-@click.option("--seed", default="1", show_default=True, metavar="INT",
-              help="Seed; the same streams in every setting (common random numbers).")
-@click.option("--init", default=None, metavar="T1,..,TN,P",
-              help="Start state (degrees C, bar); default the synchronized orbit's cut-out "
-                   "state (else temperatures spread over the bands).")
-@click.option("--threads", default=None, metavar="K", help="Kernel threads (default all cores).")
+@clock_options("Clock of the noise")
+@ensemble_options(n="20", t_end="2e5", per="setting", burn_in_help="Count only [S, t_end].",
+                  seed_help="Seed; the same streams in every setting (common random numbers).",
+                  init_help="Start state (degrees C, bar); default the synchronized orbit's "
+                            "cut-out state (else temperatures spread over the bands).")
+@threads_option
 @click.option("--out", default=None, metavar="DIR",
               help="Write design.nc, design.json, objectives.png, tradeoff.png, report.md.")
 @click.option("--overwrite", is_flag=True, help="Replace a design's files in --out.")

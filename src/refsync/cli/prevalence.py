@@ -8,9 +8,9 @@ import click
 from .. import validation as v
 from ..analysis.prevalence import CI_METHODS, prevalence_curve, validate_epsilons
 from ..analysis.sync import METRIC_UNITS, METRICS
-from ..noise.thickening import CLOCKS, METHODS
 from ..results.io import check_overwrite
-from .common import check_ensemble, echo_json, make_noise, plant_options, progress_wanted
+from .common import (check_ensemble, clock_options, echo_json, ensemble_options, make_noise,
+                     plant_options, progress_wanted, threads_option)
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -19,22 +19,14 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 @plant_options
 @click.option("--epsilon", default="0,0.01,0.05,0.1,0.2", show_default=True, metavar="E1,E2,..",
               help="Increasing list of noise half-widths, degrees C, each in [0, half the band).")
-@click.option("--clock", default="distance", show_default=True, metavar="NAME",
-              help=f"What the hazard is integrated against: {', '.join(CLOCKS)}.")
-@click.option("--method", default="exact", show_default=True, metavar="NAME",
-              help=f"{', '.join(METHODS)} (sampled needs --dt).")
-@click.option("--dt", default=None, metavar="S", help="Sampling step of --method sampled, s.")
-@click.option("--n", "n", default="20", show_default=True, metavar="N",
-              help="Trajectories per eps.")
-@click.option("--t-end", default="2e5", show_default=True, metavar="S", help="Horizon, s.")
-@click.option("--burn-in", default="0", show_default=True, metavar="S",
-              help="Count only peaks (and time) in [S, t_end].")
-@click.option("--seed", default="1", show_default=True, metavar="INT",
-              help="Seed; the same streams at every eps (common random numbers).")
-@click.option("--init", default=None, metavar="T1,..,TN,P",
-              help="Initial state (degrees C, bar); default the stable synchronized orbit's "
-                   "cut-out state ((0, 0, 15.23) for the paper preset), else temperatures "
-                   "spread evenly over each case's band (the JSON's init_source says which).")
+@clock_options()
+@ensemble_options(n="20", t_end="2e5", per="eps",
+                  burn_in_help="Count only peaks (and time) in [S, t_end].",
+                  seed_help="Seed; the same streams at every eps (common random numbers).",
+                  init_help="Initial state (degrees C, bar); default the stable synchronized "
+                            "orbit's cut-out state ((0, 0, 15.23) for the paper preset), else "
+                            "temperatures spread evenly over each case's band (the JSON's "
+                            "init_source says which).")
 @click.option("--metric", default="peak", show_default=True, metavar="NAME",
               help="Relative to the synchronized orbit: peak (share of synchronized pressure "
                    "peaks), overlap (time open together). Orbit-free, for any plant: chi "
@@ -43,7 +35,7 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
                    "pressure peaks, bar). See docs/synchronization.md.")
 @click.option("--ci", "ci_method", default="t", show_default=True, metavar="NAME",
               help="Confidence interval across trajectories: t (Student-t) or bca (bootstrap).")
-@click.option("--threads", default=None, metavar="K", help="Kernel threads (default all cores).")
+@threads_option
 @click.option("--plot", "plot_path", default=None, metavar="FILE.png",
               help="Draw f against eps with its band (.png, .pdf or .svg).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing --plot file.")
