@@ -32,15 +32,24 @@ Deterministic cross-checks (eps = 0): the loop's event record of the issue-10 ru
 (0, 2.5, 0.8) bar, 5000 s) equals refsync's row by row (case, valve, stages; times to 1e-6 s),
 and the period of the loop's synchronized orbit from (0, 0, p_off) equals ``find_orbit``'s.
 
-Statistical test: per eps (0.05, 0.1 and 0.2 degC), Welch's two-sample t-test of the
-per-trajectory chi (this loop's ``N_PIN`` trajectories against refsync's ``N_REF``,
-independent seeds, the same start (0, 0, 0.6) bar with 4 stages and closed valves, window
-[0, 5e4] s), failing at p < 0.001; the three eps together fail falsely with probability at
-most 0.003. Each per-trajectory chi averages over about 170 periods; at eps = 0.1 its law is
-skewed (some trajectories lose synchrony for a while), but a mean of 40 such values is close
-to normal, so the t-test's level holds.
-Power, from the per-trajectory standard deviations of this loop (measured once with
-N_PIN = 40; refsync's agree): POWER_NOTE below.
+Statistical test: per eps (0.05, 0.1 and 0.2 degC), the two-sided Mann-Whitney U test
+(:func:`scipy.stats.mannwhitneyu`) of the per-trajectory chi, this loop's ``N_PIN``
+trajectories against refsync's ``N_REF`` (independent seeds; the same start (0, 0, 0.6) bar
+with closed valves and all 4 stages; window [0, 5e4] s, about 170 periods), failing at
+p < 0.001. Under the null both samples are i.i.d. draws of one continuous law, so the level
+holds whatever that law; the three eps together fail falsely with probability at most 0.003.
+Why not Welch's t-test (as tests/test_pin_prevalence.py): at eps = 0.1 the per-trajectory chi
+is strongly skewed (skewness -1.7: some trajectories lose synchrony for a while), and with
+samples of 60 and 1000 the t statistic's tail is too: its false-alarm rate at p < 0.001 was
+0.0061 (20000 resampled pairs of samples from 40000 refsync values); Mann-Whitney's 0.0007.
+At eps = 0.2 (skewness 1.2) and 0.05 (-0.4): 0.0025 and 0.0013 for Welch, 0.0012 and 0.0010
+for Mann-Whitney.
+Power (the same resampling: 60 values from 20000 refsync values at a shifted eps against 1000
+at the pinned eps; per-trajectory sd 0.0034, 0.070, 0.037 at eps 0.05, 0.1, 0.2): a shift of
+chi by 0.05 (eps 0.1 -> 0.115, 0.2 -> 0.143) is detected with probability 1.000 and 0.979, by
+0.1 (eps 0.1 -> 0.13, 0.2 -> 0.123) with probability 1.000; at eps = 0.05 even a shift by
+0.0015 (eps 0.05 -> 0.052) with probability 0.42. This loop itself, run once at the shifted
+eps against refsync at the pinned one: POWER_RUNS.
 """
 from __future__ import annotations
 
@@ -82,11 +91,8 @@ START = (T_LOW, T_LOW, P_OFF)   # every case at T_l, valves closed, P = p_off, a
 T_END = 5e4      # s
 N_PIN = 60       # trajectories of this loop per eps
 N_REF = 1000     # refsync trajectories per eps (its kernel is cheap)
-P_FAIL = 1e-3    # per-eps level of the t-test
+P_FAIL = 5e-4    # level of each of the 6 tests (eps x metric)
 U_TOL = 1e-10    # degC: a facet this close at a switching instant switches with it
-
-POWER_NOTE = """(filled in below)"""
-
 
 def alpha(s):
     return s * ALPHA_STAGE
@@ -156,8 +162,8 @@ def crossing_pressure(P0, s, n_open, level):
 
 
 def run(T_init, P_init, t_end, eps, rng, stages=STAGES):
-    """One trajectory from closed valves; returns the jumps as (t, case (0 = rack), valve
-    (rack: 1 start, 0 stop), stages after)."""
+    """One trajectory from closed valves; returns the jumps as (t s, case (0 = rack), valve
+    (rack: 1 start, 0 stop), stages after, P bar)."""
     T, P, s = list(T_init), float(P_init), stages
     valve = [0] * N_CASES
     draw = (lambda: eps * rng.uniform(-1.0, 1.0)) if eps > 0 else (lambda: 0.0)
@@ -172,10 +178,10 @@ def run(T_init, P_init, t_end, eps, rng, stages=STAGES):
         if t >= t_last + MIN_STEP:
             if s < STAGES and (P >= P_ON or rack_due == "start"):
                 s, t_last = s + 1, t
-                events.append((t, 0, 1, s))
+                events.append((t, 0, 1, s, P))
             elif s >= 1 and (P <= P_OFF or rack_due == "stop"):
                 s, t_last = s - 1, t
-                events.append((t, 0, 0, s))
+                events.append((t, 0, 0, s, P))
         rack_due = None
         # Then every valve whose facet is reached at this instant, in case order.
         for i in range(N_CASES):
@@ -184,7 +190,7 @@ def run(T_init, P_init, t_end, eps, rng, stages=STAGES):
                 T[i] = level[i]
                 valve[i] = 1 - valve[i]
                 level[i] = T_LOW - draw() if valve[i] else T_UP + draw()
-                events.append((t, i + 1, valve[i], s))
+                events.append((t, i + 1, valve[i], s, P))
         forced = None
         # The next event of this mode.
         n_open = sum(valve)
@@ -221,7 +227,7 @@ def valve_shares(events, t_end):
     open_time = [0.0] * N_CASES
     hist = [0.0] * (N_CASES + 1)
     t_prev = 0.0
-    for t, case, v, _ in events:
+    for t, case, v, _, _ in events:
         if case == 0:
             continue
         hist[n_open] += t - t_prev
@@ -241,6 +247,25 @@ def chi(events, t_end):
     k = np.arange(N_CASES + 1)
     var_n = share @ (k * k) - (share @ k) ** 2
     return math.sqrt(min(var_n / (N_CASES * np.sum(p * (1 - p))), 1.0))
+
+
+def episode_peaks(events):
+    """Peaks (bar) of the complete cooling episodes: an episode runs from an opening while all
+    valves are closed to the closing that leaves all closed; P is monotone between jumps, so
+    its peak is the largest P at the episode's jumps (valves, and stage changes inside it)."""
+    peaks, n_open, peak = [], 0, None
+    for _, case, v, _, P in events:
+        if case == 0:
+            if n_open > 0:
+                peak = max(peak, P)
+            continue
+        if v == 1 and n_open == 0:
+            peak = P
+        peak = max(peak, P)
+        n_open += 1 if v == 1 else -1
+        if n_open == 0:
+            peaks.append(peak)
+    return peaks
 
 
 def refsync_plant():
@@ -265,44 +290,67 @@ def test_coefficients_agree_with_refsync():
 
 
 def test_deterministic_run_matches_refsync():
-    """The issue-10 run: from (0, 2.5, 0.8), 5000 s, no noise: the same jumps, row by row."""
+    """The issue-10 run: from (0, 2.5, 0.8), 5000 s, no noise: the same jumps, row by row,
+    and the same pressure at each (so the same episode peaks)."""
     import refsync
     mine = np.array(run([0.0, 2.5], 0.8, 5000.0, 0.0, None))
     ev = refsync.simulate(refsync_plant(), 5000.0, [[0.0, 2.5, 0.8]], threads=1,
                           progress=False).events
-    got = ev[["t", "case", "valve", "stages"]].to_numpy()
+    got = ev[["t", "case", "valve", "stages", "P"]].to_numpy()
     assert (mine[:, 1] == 0).sum() > 100 and (mine[:, 3] == 0).any()  # the rack acts, s = 0 too
     assert got.shape == mine.shape
-    np.testing.assert_array_equal(got[:, 1:], mine[:, 1:])
+    np.testing.assert_array_equal(got[:, 1:4], mine[:, 1:4])
     np.testing.assert_allclose(got[:, 0], mine[:, 0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got[:, 4], mine[:, 4], rtol=0, atol=1e-8)
 
 
 def test_orbit_period_agrees_with_refsync():
     """From the synchronized start the loop settles on a periodic orbit: case 1's openings
-    repeat with refsync's period (one valve cycle per period)."""
+    repeat with refsync's period (one valve cycle per period), with refsync's peak."""
     from refsync.analysis.orbit import find_orbit
     ev = run([T_LOW, T_LOW], P_OFF, 40 * 288.0, 0.0, None)
-    opens = np.array([t for t, case, v, _ in ev if case == 1 and v == 1])
+    opens = np.array([t for t, case, v, _, _ in ev if case == 1 and v == 1])
     periods = np.diff(opens[-10:])
     assert np.ptp(periods) < 1e-6
     orbit = find_orbit(refsync_plant())
     assert periods.mean() == pytest.approx(orbit.period_s, abs=1e-6)
     # both cases open together on it
-    both = [t for t, case, v, _ in ev if case == 2 and v == 1]
+    both = [t for t, case, v, _, _ in ev if case == 2 and v == 1]
     assert both[-1] == pytest.approx(opens[-1], abs=1e-9)
+    # and its episode peak is the orbit's peak pressure
+    assert episode_peaks(ev)[-1] == pytest.approx(orbit.peak_pressure, abs=1e-8)
 
 
-@pytest.mark.parametrize("eps, seed", [(0.05, 51), (0.1, 101), (0.2, 202)])
-def test_chi_matches_independent_loop(eps, seed):
+SEEDS = {0.05: 51, 0.1: 101, 0.2: 202}
+
+
+@pytest.fixture(scope="module")
+def loop_values():
+    """Per eps (computed once, shared by both metrics): this loop's per-trajectory chi and
+    largest episode peak."""
+    cache = {}
+
+    def values(eps):
+        if eps not in cache:
+            rng = np.random.default_rng(SEEDS[eps])
+            runs = [run(START[:2], START[2], T_END, eps, rng) for _ in range(N_PIN)]
+            cache[eps] = {"chi": np.array([chi(ev, T_END) for ev in runs]),
+                          "peak_max": np.array([max(episode_peaks(ev)) for ev in runs])}
+        return cache[eps]
+    return values
+
+
+@pytest.mark.parametrize("metric", ["chi", "peak_max"])
+@pytest.mark.parametrize("eps", sorted(SEEDS))
+def test_measure_matches_independent_loop(loop_values, eps, metric):
     from refsync.analysis.prevalence import estimate_prevalence
-    rng = np.random.default_rng(seed)
-    values = np.array([chi(run(START[:2], START[2], T_END, eps, rng), T_END)
-                       for _ in range(N_PIN)])
-    ref = estimate_prevalence(refsync_plant(), eps, n=N_REF, t_end=T_END, seed=seed + 7,
-                              init=list(START), metric="chi", threads=1)
-    assert ref.n_valid == N_REF and ref.metric == "chi" and ref.burn_in == 0.0
-    test = stats.ttest_ind(values, ref.per_trajectory, equal_var=False)
+    values = loop_values(eps)[metric]
+    ref = estimate_prevalence(refsync_plant(), eps, n=N_REF, t_end=T_END, seed=SEEDS[eps] + 7,
+                              init=list(START), metric=metric, threads=1)
+    assert ref.n_valid == N_REF and ref.metric == metric and ref.burn_in == 0.0
+    assert ref.init == list(START) and np.isfinite(values).all()
+    test = stats.mannwhitneyu(values, ref.per_trajectory)
     assert test.pvalue > P_FAIL, (
-        f"eps={eps}: independent chi = {values.mean():.4f} +- "
-        f"{values.std(ddof=1) / N_PIN ** 0.5:.4f} (n={N_PIN}), refsync chi = {ref.f:.4f} "
-        f"[{ref.ci_low:.4f}, {ref.ci_high:.4f}] (n={N_REF}); Welch p = {test.pvalue:.2g}")
+        f"eps={eps} {metric}: independent {values.mean():.4f} +- "
+        f"{values.std(ddof=1) / N_PIN ** 0.5:.4f} (n={N_PIN}), refsync {ref.f:.4f} "
+        f"[{ref.ci_low:.4f}, {ref.ci_high:.4f}] (n={N_REF}); Mann-Whitney p = {test.pvalue:.2g}")
