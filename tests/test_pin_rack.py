@@ -19,37 +19,53 @@ Random switching levels come from numpy's PCG64 (the distance clock: each switch
 facet's level plus an offset uniform on [-eps, eps], drawn when the facet becomes active);
 refsync draws from its xoshiro streams, so the pin is statistical, not bit for bit.
 
-Measure: chi (Golomb-Rinzel), re-implemented from its definition (analysis/sync.py): with
-n(t) the number of open valves and p_i the share of time valve i is open over [0, t_end],
-chi^2 = Var_t[n] / (N sum_i p_i (1 - p_i)). Why not ``peak``: its two reference levels do
-not separate the regimes on a rack. ``analysis/levels.py`` takes the single-case peak from a
-fixed-capacity sub-plant (0.835 bar), but on the rack a case cooling alone starts with few
-stages running and peaks at about 1.95 bar (the alternating run's observed single peaks),
-close to the synchronized orbit's 2.143 bar: the threshold 1.489 bar would call every
-lone-case episode synchronized. chi needs no orbit and no levels.
+Measures (refsync's ``metric="chi"`` and ``"peak_max"``), re-implemented from their
+definitions (analysis/sync.py) over the window [0, t_end]:
 
-Deterministic cross-checks (eps = 0): the loop's event record of the issue-10 run (from
-(0, 2.5, 0.8) bar, 5000 s) equals refsync's row by row (case, valve, stages; times to 1e-6 s),
-and the period of the loop's synchronized orbit from (0, 0, p_off) equals ``find_orbit``'s.
+* chi, the Golomb-Rinzel synchrony index: with n(t) the number of open valves and p_i the
+  share of time valve i is open, chi^2 = Var_t[n] / (N sum_i p_i (1 - p_i));
+* peak_max, the largest cooling-episode peak (bar): an episode runs from an opening while all
+  valves are closed to the closing that leaves all closed, its peak is the largest P at its
+  jumps (stage changes inside it included; P is monotone between jumps).
 
-Statistical test: per eps (0.05, 0.1 and 0.2 degC), the two-sided Mann-Whitney U test
-(:func:`scipy.stats.mannwhitneyu`) of the per-trajectory chi, this loop's ``N_PIN``
-trajectories against refsync's ``N_REF`` (independent seeds; the same start (0, 0, 0.6) bar
-with closed valves and all 4 stages; window [0, 5e4] s, about 170 periods), failing at
-p < 0.001. Under the null both samples are i.i.d. draws of one continuous law, so the level
-holds whatever that law; the three eps together fail falsely with probability at most 0.003.
-Why not Welch's t-test (as tests/test_pin_prevalence.py): at eps = 0.1 the per-trajectory chi
-is strongly skewed (skewness -1.7: some trajectories lose synchrony for a while), and with
-samples of 60 and 1000 the t statistic's tail is too: its false-alarm rate at p < 0.001 was
-0.0061 (20000 resampled pairs of samples from 40000 refsync values); Mann-Whitney's 0.0007.
-At eps = 0.2 (skewness 1.2) and 0.05 (-0.4): 0.0025 and 0.0013 for Welch, 0.0012 and 0.0010
-for Mann-Whitney.
-Power (the same resampling: 60 values from 20000 refsync values at a shifted eps against 1000
-at the pinned eps; per-trajectory sd 0.0034, 0.070, 0.037 at eps 0.05, 0.1, 0.2): a shift of
-chi by 0.05 (eps 0.1 -> 0.115, 0.2 -> 0.143) is detected with probability 1.000 and 0.979, by
-0.1 (eps 0.1 -> 0.13, 0.2 -> 0.123) with probability 1.000; at eps = 0.05 even a shift by
-0.0015 (eps 0.05 -> 0.052) with probability 0.42. This loop itself, run once at the shifted
-eps against refsync at the pinned one: POWER_RUNS.
+chi measures synchrony but hardly sees the controller; peak_max hardly sees eps but sees the
+controller (below), so the two together pin both halves. Why not ``peak`` (the share of
+synchronized peaks): its two reference levels do not separate the regimes on a rack.
+``analysis/levels.py`` takes the single-case peak from a fixed-capacity sub-plant (0.835
+bar), but on the rack a case cooling alone starts with few stages running and peaks at about
+1.95 bar (the alternating run's observed single peaks), close to the synchronized orbit's
+2.143 bar: the threshold 1.489 bar calls lone-case episodes synchronized. chi and peak_max
+need no orbit and no levels.
+
+Deterministic cross-checks (eps = 0): the loop's record of the issue-10 run (from
+(0, 2.5, 0.8), 5000 s) equals refsync's row by row (case, valve, stages; t to 1e-6 s, P to
+1e-8 bar), and from (0, 0, p_off) the loop settles on find_orbit's orbit (period to 1e-6 s,
+peak to 1e-8 bar). These see every controller rule; the statistical tests add the noise.
+
+Statistical test: per eps (0.05, 0.1, 0.2 degC) and measure, the two-sided Mann-Whitney U
+test (:func:`scipy.stats.mannwhitneyu`) of the per-trajectory values, this loop's ``N_PIN``
+trajectories against refsync's ``N_REF`` (independent seeds; the same start (0, 0, 0.6) bar,
+closed valves, 4 stages; about 170 periods each), failing at p < 5e-4: under the null both
+samples are i.i.d. draws of one continuous law, so the level holds whatever the law, and the
+six tests fail falsely with probability at most 0.003.
+Why not Welch's t-test (tests/test_pin_prevalence.py): at eps = 0.1 the per-trajectory chi is
+skewed (skewness -1.7: some trajectories lose synchrony for a while), and with samples of 60
+and 1000 the t statistic's tail is too. False-alarm rates at p < 5e-4, from 20000 pairs of
+samples drawn from 40000 refsync values: Welch 0.0044, 0.0008, 0.0016 at eps 0.1, 0.05, 0.2
+(skewness -1.7, -0.4, 1.2), Mann-Whitney 0.0004, 0.0001, 0.0007.
+Power for chi (the same resampling, 60 values at a shifted eps from 20000 refsync values
+against 1000 at the pinned eps; per-trajectory sd 0.070, 0.037, 0.0034 at eps 0.1, 0.2,
+0.05): a shift of chi by 0.05 (eps 0.1 -> 0.115, 0.2 -> 0.143) is detected with probability
+1.000 and 0.968, by 0.1 (eps 0.1 -> 0.13, 0.2 -> 0.123) with probability 1.000; at eps = 0.05
+a shift by 0.0015 (eps 0.05 -> 0.052) with probability 0.35. This loop itself run once at the
+shifted eps against refsync at the pinned one gave p = 2.4e-11 (0.115 vs 0.1), 1.4e-16
+(0.13 vs 0.1), 1.8e-9 (0.143 vs 0.2), 3e-15 (0.123 vs 0.2), 0.0033 (0.052 vs 0.05).
+Deliberate bugs in refsync's plant, caught by peak_max (p at eps 0.05 / 0.1 / 0.2): a timer
+of 33 s instead of 30: 1e-33 / 5e-20 / 2e-29; p_on = 1.05 instead of 1.0: 2e-38 / 4e-23 /
+1.6e-5 (chi: p >= 0.17 for both); refsync's eps 10 % high, caught by chi: 3e-12 / 9e-9 at
+eps 0.05 / 0.1 (at 0.2 chi is on its plateau: p = 0.94). Not seen by either (p >= 0.016):
+p_off = 0.62 (stops come while all valves are closed) and 3 stages at t0 (a transient): the
+deterministic cross-checks are what pin those rules.
 """
 from __future__ import annotations
 
