@@ -1,9 +1,12 @@
 """Streaming summaries (refsync.summaries) give the event-table path's numbers.
 
-Each run is simulated twice with the same seed: once recording the event table (the measures
-of refsync.analysis.sync computed from it) and once with ``summaries=SummarySpec(...)``
-(reduced in the kernel's flush loop, no table). Exact quantities must agree to 1e-12
-(relative or absolute; only the order of floating-point sums differs)."""
+Each run is simulated three times with the same seed: once recording the event table (the
+measures of refsync.analysis.sync computed from it), once with ``summaries=SummarySpec(...)``
+(on the event-queue kernel: each event folded in the kernel's event loop, nothing recorded),
+and once more with the queue kernel recording into its buffers and the buffers folded after
+each call (``simulation.FUSED_SUMMARIES = False``, the dense kernel's path). Exact quantities
+must agree to 1e-12 (relative or absolute; only the order of floating-point sums differs),
+and the two streamed paths agree with each other exactly."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,6 +15,8 @@ import numpy as np
 import pytest
 
 import refsync
+from refsync import simulation as SIM
+from refsync import summaries as SM
 from refsync.analysis import prevalence as PV
 from refsync.analysis import sync as S
 from refsync.analysis.prevalence import default_start, estimate_prevalence, reference_context
@@ -35,19 +40,60 @@ class MidLevels:
         return np.abs(peak - self.sync) < np.abs(peak - self.single)
 
 
+def _same_summaries(a, b, exact, t_end):
+    """Two streamed paths fold the same events in the same order: identical numbers when the
+    kernel calls stop at the same times (``exact``). Otherwise the same to rounding: a kernel
+    call that stops stores every lazy state at its end, which moves later event times by
+    rounding (1e-11 s over 2e4 s here), so time sums agree to 1e-12 of the horizon."""
+    tol = dict(rtol=1e-12, atol=1e-12 * t_end)
+    same = np.testing.assert_array_equal if exact else \
+        (lambda x, y, err_msg: np.testing.assert_allclose(x, y, err_msg=err_msg, **tol))
+    for name in ("open_time", "count_time", "peak_sum", "peak_max"):
+        same(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in ("n_sync", "n_desync"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.runs.keys() == b.runs.keys()
+    for name in a.runs:
+        if a.runs[name].dtype.kind == "f":
+            same(a.runs[name], b.runs[name], err_msg=name)
+        else:
+            np.testing.assert_array_equal(a.runs[name], b.runs[name], err_msg=name)
+
+
 def _both(plant, t_end, init, *, eps, burn_in, levels, n=4, valves=None, seed=5, states=True,
-          noise=None):
+          noise=None, progress=False, exact=True):
+    """Table, fused and buffered runs; ``exact`` False: their kernel calls stop at different
+    times (``progress`` cuts the horizon into 100 calls; a small run buffer stops the fused
+    kernel whenever it fills), so they agree to rounding (see _same_summaries)."""
     noise = noise or NoiseSpec(eps)
-    kw = dict(noise=noise, n=n, seed=seed, progress=False, valves=valves)
-    table = simulate(plant, t_end, init, record_states=True, **kw)
-    streamed = simulate(plant, t_end, init,
-                        summaries=SummarySpec(burn_in, levels if states else None, states), **kw)
+    kw = dict(noise=noise, n=n, seed=seed, valves=valves)
+    table = simulate(plant, t_end, init, record_states=True, progress=False, **kw)
+    spec = SummarySpec(burn_in, levels if states else None, states)
+    # progress=True: 100 kernel calls over the horizon, the accumulators carried across them
+    streamed = simulate(plant, t_end, init, summaries=spec, progress=progress, **kw)
+    kernel = SIM.LAST_KERNEL_STATS["kernel"]
     assert len(streamed.events) == 0
     np.testing.assert_array_equal(table.n_jumps, streamed.n_jumps)
+    if states and exact:  # the same trajectories, to the bit
+        np.testing.assert_array_equal(table.final, streamed.final)
+    elif states:
+        # A kernel call that stops (t_stop, a full buffer) stores every lazy state at its end:
+        # the resumed trajectory is the same to rounding (1e-11 degrees C here), not bitwise.
+        np.testing.assert_allclose(table.final, streamed.final, rtol=1e-9, atol=1e-9)
+    if kernel == "queue":  # the same kernel recording into its buffers, folded after each call
+        SIM.FUSED_SUMMARIES = False
+        try:
+            buffered = simulate(plant, t_end, init, summaries=spec, progress=False, **kw)
+        finally:
+            SIM.FUSED_SUMMARIES = True
+        _same_summaries(streamed.summaries, buffered.summaries, exact, t_end)
     return table, streamed.summaries
 
 
-def _check(table, sm, t_end, burn_in, levels, states=True):
+def _check(table, sm, t_end, burn_in, levels, states=True, exact=True):
+    """The streamed summaries against the event table's measures; ``exact`` False: the two
+    runs' kernel calls stopped at different times (see _same_summaries), so the peak maximum
+    agrees to rounding rather than to the bit."""
     N, n = table.n_cases, table.n_trajectories
     occ = S.valve_occupancy(table.events, N, t_end, burn_in=burn_in, n_trajectories=n,
                             init_valves=table.init_valves)
@@ -67,7 +113,10 @@ def _check(table, sm, t_end, burn_in, levels, states=True):
     np.testing.assert_array_equal(sm.n_counted, stats["count"])
     if states:
         np.testing.assert_allclose(sm.metric("peak_mean"), stats["mean"], **TOL)
-        np.testing.assert_array_equal(sm.metric("peak_max"), stats["max"])
+        if exact:
+            np.testing.assert_array_equal(sm.metric("peak_max"), stats["max"])
+        else:
+            np.testing.assert_allclose(sm.metric("peak_max"), stats["max"], **TOL)
     if levels is not None and states:
         np.testing.assert_array_equal(sm.metric("peak"),
                                       S.peak_share(episodes, levels, n, burn_in, t_end))
@@ -127,14 +176,57 @@ def test_rack_plant(burn_in):
     _check(table, sm, 2e4, burn_in, MidLevels(1.0, 0.8))
 
 
+@pytest.mark.parametrize("progress", [False, True])
+def test_fused_run_buffer_flushed_between_kernel_calls(monkeypatch, progress):
+    """A dwell-run buffer of N + 2 runs (RUNS_PER_CALL = 1): the fused kernel stops whenever
+    it fills, the driver moves the runs out and the kernel resumes (with progress=True the
+    horizon is cut into 100 kernel calls as well). Same numbers as the table."""
+    monkeypatch.setattr(SM, "RUNS_PER_CALL", 1)
+    plant = refsync.preset("paper")
+    orbit, levels, _ = reference_context(plant, "peak")
+    init, _ = default_start(plant, orbit)
+    table, sm = _both(plant, 6e4, init, eps=0.15, burn_in=1.5e3, levels=levels,
+                      progress=progress, exact=False)
+    assert SIM.LAST_KERNEL_STATS["kernel"] == "queue"
+    # every trajectory completed many more runs than its buffer holds: it was flushed
+    per_trajectory = np.bincount(sm.runs["trajectory"], minlength=4)
+    assert per_trajectory.min() > 10 * (plant.n_cases + 2)
+    assert _check(table, sm, 6e4, 1.5e3, levels, exact=False) > 100
+
+
+def test_fused_rack_plant_small_run_buffer(monkeypatch):
+    """The compressor rack with the fused fold and a run buffer flushed often: stage changes
+    alone and with switchings at one instant both fold their P."""
+    monkeypatch.setattr(SM, "RUNS_PER_CALL", 1)
+    plant = refsync.preset("store")
+    init = S.spread_start(plant)
+    table, sm = _both(plant, 2e4, init, eps=0.1, burn_in=1e3, levels=MidLevels(1.0, 0.8),
+                      n=3, progress=True, exact=False)
+    assert SIM.LAST_KERNEL_STATS["kernel"] == "queue"
+    assert (table.events["case"] == 0).any()
+    _check(table, sm, 2e4, 1e3, MidLevels(1.0, 0.8), exact=False)
+
+
+def test_fused_without_states_queue_kernel():
+    """Without states on the queue kernel (distance clock) the event time stands in for P, as
+    the table path, folded in the kernel."""
+    plant = refsync.preset("paper")
+    init = S.spread_start(plant)
+    table, sm = _both(plant, 2e4, init, eps=0.1, burn_in=3e3, levels=None, states=False, n=2)
+    assert SIM.LAST_KERNEL_STATS["kernel"] == "queue"
+    assert _check(table, sm, 2e4, 3e3, None, states=False) > 20
+
+
 def test_without_states_and_dense_kernel(monkeypatch):
     """Without states the time stands in for P (episode counts only), as the table path; the
-    dense kernel (time clock with noise) feeds the same reducer."""
+    dense kernel feeds the same fold from its buffers."""
+    monkeypatch.setattr(SIM, "KERNEL", "dense")
     plant = refsync.preset("paper")
     init = S.spread_start(plant)
     noise = NoiseSpec(0.1, clock="time")
     table, sm = _both(plant, 2e4, init, eps=0.1, burn_in=3e3, levels=None, states=False,
                       noise=noise, n=2)
+    assert SIM.LAST_KERNEL_STATS["kernel"] == "dense"
     assert _check(table, sm, 2e4, 3e3, None, states=False) > 20
 
 

@@ -55,6 +55,11 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
 
 
 QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack
+# Streaming summaries on the event-queue kernel: it folds each event into the accumulators in
+# its event loop (kernels/summaries.py's fold_event) and records nothing. False: it records
+# into its buffers and they are folded after each call, as on the dense kernel (tests compare
+# the two).
+FUSED_SUMMARIES = True
 
 
 def _record_kernel_stats(use_queue: bool, qstats) -> None:
@@ -203,7 +208,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     from .results import events as EV
     layout = EV.resolve_layout(layout, plant.n_cases,
                                rack=getattr(plant, "compressor", None) is not None)
-    if summaries is not None:  # the kernel records into its buffers; nothing is kept
+    if summaries is not None:  # the events are folded into the summaries; nothing is kept
         record_events, record_states, layout = True, bool(summaries.states), "wide"
     narrow = record_events and record_states and layout == "narrow"
     if narrow:  # the kernel records no states; add_switching_state computes T and P after
@@ -248,10 +253,17 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     dt = float(noise.dt or 0.0)
     sdt = float(sample_dt or 0.0)
     times = np.array([t0, t_end, dt, sdt], dtype=np.float64)
-    options = np.array([method, clock, int(record_events), int(record_states)], dtype=np.int64)
     K.init_remedy(control, noise_state, rng)
     K.init_levels(method, clock, cases, x, valve, noise_state, rng)
     use_queue = _use_queue_kernel(method, clock, eps, has_rack, remedy)
+    # The queue kernel folds the events itself: no event buffers (record_states then says
+    # whether P or the event time is folded).
+    fused = summaries is not None and use_queue and FUSED_SUMMARIES
+    if fused:
+        record_events = False
+    options = np.zeros(LY.OPT_COLS, dtype=np.int64)
+    options[[LY.OPT_METHOD, LY.OPT_CLOCK, LY.OPT_RECORD_EVENTS, LY.OPT_RECORD_STATES,
+             LY.OPT_FOLD]] = method, clock, int(record_events), int(record_states), int(fused)
     if use_queue:
         k_group, k_values = Q.k_groups(cases[:, LY.CASE_K])
     qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
@@ -276,9 +288,16 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     sample_written = np.zeros(n, dtype=np.int64)
     stream = None
     if summaries is not None:
-        from .summaries import StreamingSummaries
-        stream = StreamingSummaries(summaries, n, N, init_x, init_v, t0, t_end, ev_cap,
-                                    record_states)
+        from . import summaries as SM
+        # Buffers folded after each call: an episode (and a run) needs two events at least.
+        run_cap = max(N + 2, min(SM.RUNS_PER_CALL, BUFFER_VALUES // (n * 3))) if fused \
+            else ev_cap // 2 + 1
+        stream = SM.StreamingSummaries(summaries, n, N, init_x, init_v, t0, t_end, run_cap,
+                                       record_states)
+        fold = stream.fold
+    elif use_queue:
+        from .summaries import empty_fold
+        fold = empty_fold(N)
 
     chunks = []
     if progress is None:
@@ -299,13 +318,15 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
                 Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
                                      k_group, k_values, x, valve, clock_state, counts,
                                      noise_state, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                                     sm_count, qstats)
+                                     sm_count, qstats, fold)
             else:
                 K.run_ensemble(t_stop, times, options, cases, stage_table, control, x, valve,
                                clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count,
                                sm_x, sm_v, sm_count)
             kernel_seconds += time.perf_counter() - started
-            if stream is not None:
+            if fused:
+                stream.flush_runs()
+            elif stream is not None:
                 stream.consume(ev_real, ev_int, ev_count)
                 ev_count[:] = 0
             elif record_events and ev_count.any():

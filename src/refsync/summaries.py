@@ -1,9 +1,11 @@
 """Streaming summaries: the measures of :mod:`refsync.analysis.sync` without the event table.
 
-``simulate(..., summaries=SummarySpec(...))`` folds the kernel's event buffers after every
-kernel call (:func:`refsync.kernels.summaries.reduce_events`) into per-trajectory
+``simulate(..., summaries=SummarySpec(...))`` folds every event into per-trajectory
 accumulators of fixed size, whatever the horizon, and builds no event table; the result's
-``summaries`` is a :class:`TrajectorySummaries`.
+``summaries`` is a :class:`TrajectorySummaries`. The event-queue kernel folds each event in
+its event loop (:func:`refsync.kernels.summaries.fold_event`) and records nothing; the dense
+kernel records into its buffers and they are folded after every kernel call
+(:func:`refsync.kernels.summaries.reduce_events`, the same fold).
 
 What is kept, per trajectory, and how exact it is (each compared with the event-table path
 in ``tests/test_summaries.py``):
@@ -17,8 +19,8 @@ in ``tests/test_summaries.py``):
   their peaks (``peak``, ``peak_mean``, ``peak_max``): exact;
 * the dwell runs of the peak classification: every completed run's length (s), label and
   number of episodes, and each trajectory's censored last run: exact. These are O(dwell
-  runs), not O(events): the reducer holds at most one call's runs and the driver moves them
-  out after each call (the sweep store keeps them as the dwell-time samples).
+  runs), not O(events): the run buffer holds at most one call's runs and the driver moves
+  them out after each call (the sweep store keeps them as the dwell-time samples).
 
 Not covered (the event-table path computes them): ``peak_p99`` (a quantile needs every peak
 or a binned approximation) and ``phase`` (the phases need every opening).
@@ -135,78 +137,110 @@ class TrajectorySummaries:
                           meta={"burn_in": burn_in, "t_end": t_end})
 
 
+# Dwell runs each trajectory's buffer holds between two flushes when the kernel folds its
+# events itself (no event buffer bounds them then): the kernel stops when it is full and the
+# driver moves the runs out, as it does for full event buffers.
+RUNS_PER_CALL = 1024
+
+
 class StreamingSummaries:
-    """The accumulators of one run; :func:`refsync.simulate` calls :meth:`consume` after
-    every kernel call and :meth:`finish` at the end."""
+    """The accumulators of one run (:mod:`refsync.kernels.summaries`, packed in ``fold``);
+    :func:`refsync.simulate` passes ``fold`` to a kernel that folds its events itself, or
+    calls :meth:`consume` with a kernel's event buffers, then :meth:`flush_runs` after every
+    kernel call and :meth:`finish` at the end.
+
+    ``run_cap``: the dwell runs the buffer holds per trajectory between two flushes (at
+    least the events of one call when :meth:`consume` folds buffers: an event completes at
+    most one run)."""
 
     def __init__(self, spec: SummarySpec, n: int, N: int, init_x, init_valves, t0: float,
-                 t_end: float, ev_cap: int, states: bool):
+                 t_end: float, run_cap: int, states: bool):
         from . import validation as v
         from .kernels import summaries as KS
         self.KS = KS
         v.in_range(spec.burn_in, "argument summaries (burn_in)", 0.0, t_end, hi_open=True)
-        self.spec, self.t_end = spec, float(t_end)
+        self.spec, self.t_end, self.N = spec, float(t_end), N
         self.lo = max(float(t0), float(spec.burn_in))
         self.use_p = bool(states)
         lv = spec.levels
         self.classify = lv is not None
-        self.levels = np.array([lv.sync, lv.single] if lv is not None else [0.0, 0.0])
-        self.acc_f = np.zeros((n, KS.AF_COLS))
-        self.acc_f[:, KS.AF_LAST_T] = t0
-        self.acc_f[:, KS.AF_PEAK_MAX] = -np.inf
-        self.acc_f[:, KS.AF_INIT_P] = init_x[:, N]
-        self.acc_f[:, KS.AF_EP_START] = t0
-        self.acc_f[:, KS.AF_EP_PEAK] = -np.inf
-        self.acc_f[:, KS.AF_EP_PEAK_T] = t0
-        self.acc_i = np.zeros((n, KS.AI_COLS), dtype=np.int64)
-        self.valve = np.ascontiguousarray(init_valves, dtype=np.int64).copy()
-        n_open = self.valve.sum(axis=1)
-        self.acc_i[:, KS.AI_N_OPEN] = n_open
-        self.acc_i[:, KS.AI_IN_EP] = n_open > 0       # an episode in progress at t0
-        self.acc_i[:, KS.AI_EP_INITIAL] = n_open > 0
-        self.acc_i[:, KS.AI_RUN_LABEL] = -1
-        self.last_switch = np.full((n, N), float(t0))
-        self.open_time = np.zeros((n, N))
-        self.count_time = np.zeros((n, N + 1))
-        cap = ev_cap // 2 + 1
-        self.run_len = np.zeros((n, cap))
-        self.run_label = np.zeros((n, cap), dtype=np.int64)
-        self.run_peaks = np.zeros((n, cap), dtype=np.int64)
+        par = np.zeros(KS.FP_COLS)
+        par[KS.FP_LO], par[KS.FP_T_END] = self.lo, self.t_end
+        if lv is not None:
+            par[KS.FP_SYNC], par[KS.FP_SINGLE], par[KS.FP_CLASSIFY] = lv.sync, lv.single, 1.0
+        acc_f = np.zeros((n, KS.AF_COLS + 3 * N + 1))
+        acc_f[:, KS.AF_LAST_T] = t0
+        acc_f[:, KS.AF_PEAK_MAX] = -np.inf
+        acc_f[:, KS.AF_INIT_P] = init_x[:, N]
+        acc_f[:, KS.AF_EP_START] = t0
+        acc_f[:, KS.AF_EP_PEAK] = -np.inf
+        acc_f[:, KS.AF_EP_PEAK_T] = t0
+        acc_f[:, KS.AF_COLS:KS.AF_COLS + N] = t0          # each valve's last switching
+        acc_i = np.zeros((n, KS.AI_COLS + N), dtype=np.int64)
+        acc_i[:, KS.AI_COLS:] = init_valves
+        n_open = acc_i[:, KS.AI_COLS:].sum(axis=1)
+        acc_i[:, KS.AI_N_OPEN] = n_open
+        acc_i[:, KS.AI_IN_EP] = n_open > 0       # an episode in progress at t0
+        acc_i[:, KS.AI_EP_INITIAL] = n_open > 0
+        acc_i[:, KS.AI_RUN_LABEL] = -1
+        run_f = np.zeros((n, run_cap))
+        run_i = np.zeros((n, run_cap, KS.RI_COLS), dtype=np.int64)
+        self.acc_f, self.acc_i = acc_f, acc_i
+        self.fold = (par, acc_f, acc_i, run_f, run_i)
         self._runs = []
 
     def consume(self, ev_real, ev_int, ev_count) -> None:
+        """Fold a kernel's event buffers (then :meth:`flush_runs`)."""
+        self.KS.reduce_events(ev_real, ev_int, ev_count, self.use_p, self.fold)
+        self.flush_runs()
+
+    def flush_runs(self) -> None:
+        """Move the completed dwell runs out of the kernel's run buffer."""
         KS = self.KS
-        KS.reduce_events(ev_real, ev_int, ev_count, self.use_p, self.lo, self.t_end,
-                         self.levels, self.classify, self.acc_f, self.acc_i, self.valve,
-                         self.last_switch, self.open_time, self.count_time, self.run_len,
-                         self.run_label, self.run_peaks)
         new = self.acc_i[:, KS.AI_RUNS_NEW]
-        if self.classify and new.any():
-            for r in np.nonzero(new)[0]:
-                k = new[r]
-                self._runs.append((np.full(k, r, dtype=np.int64), self.run_len[r, :k].copy(),
-                                   self.run_label[r, :k].copy(), self.run_peaks[r, :k].copy()))
-            new[:] = 0
+        if not new.any():
+            return
+        _, _, _, run_f, run_i = self.fold
+        if self.classify:
+            taken = np.arange(run_f.shape[1]) < new[:, None]   # row-major: by trajectory
+            self._runs.append((np.nonzero(taken)[0], run_f[taken], run_i[taken]))
+        new[:] = 0
 
     def finish(self) -> TrajectorySummaries:
-        KS = self.KS
-        KS.finish_window(self.lo, self.t_end, self.acc_f, self.acc_i, self.valve,
-                         self.last_switch, self.open_time, self.count_time)
-        cat = lambda i, dt: (np.concatenate([p[i] for p in self._runs]) if self._runs  # noqa
-                             else np.zeros(0, dtype=dt))
-        tr, length, label, peaks = cat(0, np.int64), cat(1, float), cat(2, np.int64), \
-            cat(3, np.int64)
+        KS, N = self.KS, self.N
+        KS.finish_window(self.fold)
+        self.flush_runs()
+        if self._runs:
+            tr = np.concatenate([p[0] for p in self._runs]).astype(np.int64)
+            length = np.concatenate([p[1] for p in self._runs])
+            ints = np.concatenate([p[2] for p in self._runs])
+        else:
+            tr, length = np.zeros(0, dtype=np.int64), np.zeros(0)
+            ints = np.zeros((0, KS.RI_COLS), dtype=np.int64)
         order = np.argsort(tr, kind="stable")
         have = self.acc_i[:, KS.AI_RUN_LABEL] >= 0 if self.classify else \
             np.zeros(len(self.acc_i), dtype=bool)
-        runs = {"trajectory": tr[order], "length_s": length[order], "sync": label[order],
-                "peaks": peaks[order], "censored_trajectory": np.nonzero(have)[0],
+        runs = {"trajectory": tr[order], "length_s": length[order],
+                "sync": ints[order, KS.RI_LABEL], "peaks": ints[order, KS.RI_PEAKS],
+                "censored_trajectory": np.nonzero(have)[0],
                 "censored_s": self.t_end - self.acc_f[have, KS.AF_RUN_START],
                 "censored_sync": self.acc_i[have, KS.AI_RUN_LABEL]}
+        af = self.acc_f
         return TrajectorySummaries(
-            window=(self.lo, self.t_end), open_time=self.open_time,
-            count_time=self.count_time, n_sync=self.acc_i[:, KS.AI_N_SYNC].copy(),
+            window=(self.lo, self.t_end),
+            open_time=af[:, KS.AF_COLS + N:KS.AF_COLS + 2 * N].copy(),
+            count_time=af[:, KS.AF_COLS + 2 * N:].copy(),
+            n_sync=self.acc_i[:, KS.AI_N_SYNC].copy(),
             n_desync=self.acc_i[:, KS.AI_N_DESYNC].copy(),
-            peak_sum=self.acc_f[:, KS.AF_PEAK_SUM].copy(),
-            peak_max=self.acc_f[:, KS.AF_PEAK_MAX].copy(), runs=runs,
+            peak_sum=af[:, KS.AF_PEAK_SUM].copy(),
+            peak_max=af[:, KS.AF_PEAK_MAX].copy(), runs=runs,
             classified=self.classify)
+
+
+def empty_fold(N: int):
+    """The ``fold`` argument of a kernel call that does not fold (zero-size arrays of the
+    types the kernel is compiled for)."""
+    from .kernels import summaries as KS
+    return (np.zeros(KS.FP_COLS), np.zeros((0, KS.AF_COLS + 3 * N + 1)),
+            np.zeros((0, KS.AI_COLS + N), dtype=np.int64), np.zeros((0, 0)),
+            np.zeros((0, 0, KS.RI_COLS), dtype=np.int64))

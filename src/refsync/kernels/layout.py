@@ -41,8 +41,10 @@ and, for every plant, the remedy (:mod:`refsync.model.remedies`; 0 0 0 without o
 Run
 ---
 ``times`` float64 [4]: RUN_T0, RUN_T_END (s), RUN_DT (sampled method's step, s),
-RUN_SAMPLE_DT (s, 0: no samples). ``options`` int64 [4]: OPT_METHOD, OPT_CLOCK,
-OPT_RECORD_EVENTS, OPT_RECORD_STATES (0/1).
+RUN_SAMPLE_DT (s, 0: no samples). ``options`` int64 [OPT_COLS]: OPT_METHOD, OPT_CLOCK,
+OPT_RECORD_EVENTS, OPT_RECORD_STATES (0/1), OPT_FOLD (1: the event-queue kernel folds each
+event into the streaming summaries of :mod:`refsync.kernels.summaries` instead of recording
+it; OPT_RECORD_STATES then says whether P is the pressure or the event time stands in).
 
 Per-trajectory state (row r)
 ----------------------------
@@ -88,7 +90,8 @@ CTRL_COLS = 6
 REM_NONE, REM_DITHER, REM_LOCKOUT = 0, 1, 2  # CTRL_REMEDY codes
 
 RUN_T0, RUN_T_END, RUN_DT, RUN_SAMPLE_DT = 0, 1, 2, 3
-OPT_METHOD, OPT_CLOCK, OPT_RECORD_EVENTS, OPT_RECORD_STATES = 0, 1, 2, 3
+OPT_METHOD, OPT_CLOCK, OPT_RECORD_EVENTS, OPT_RECORD_STATES, OPT_FOLD = 0, 1, 2, 3, 4
+OPT_COLS = 5
 
 CLK_T, CLK_TIMER, CLK_OPEN_LAST, CLK_OPEN_OTHER = 0, 1, 2, 3
 CLK_COLS = 4

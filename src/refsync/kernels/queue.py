@@ -63,7 +63,7 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REM_OVER,
                      CTRL_REMEDY, NOISE_BAND, NOISE_LAM, NOISE_LEV, NOISE_WAIT, OPT_CLOCK,
                      RACK_CASE, REM_DITHER, REM_LOCKOUT, OPT_RECORD_EVENTS,
-                     OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END, STAGE_ALPHA,
+                     OPT_FOLD, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END, STAGE_ALPHA,
                      STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
@@ -71,6 +71,7 @@ from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
 from .hazard import HZ_COLS, clock_candidate, closed_time_lam, closed_time_switch, hazard_cum
 from .heap import heap_pop, heap_push, heapify
 from .rng import uniform01
+from .summaries import fold_event, fold_room
 
 INF = math.inf
 # Lower bounds are lowered by this much (absolute s, and relative to s and |t|) so that
@@ -166,15 +167,18 @@ def _lock_defer(q, T, t_now, tc, free, over, a, b, Tu, wait):
 @njit(cache=True)
 def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
                   clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                  sm_count, qstats):
+                  sm_count, qstats, fold):
     """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``group[q]``
     indexes the distinct open-valve rates ``kg``). ``qstats[r]`` accumulates counters (see
-    ``QSTATS``)."""
+    ``QSTATS``). ``fold``: the streaming summaries' accumulators
+    (:mod:`refsync.kernels.summaries`), into which each event is folded instead of recorded
+    when ``options[OPT_FOLD]`` is set (P at the event, or its time without states)."""
     t0 = times[RUN_T0]
     t_end = times[RUN_T_END]
     sample_dt = times[RUN_SAMPLE_DT]
     record_events = options[OPT_RECORD_EVENTS] != 0
     record_states = options[OPT_RECORD_STATES] != 0
+    fold_events = options[OPT_FOLD] != 0
     # Contiguous per-case columns for the inner loops (O(N) once per call).
     a = np.ascontiguousarray(cs[:, CASE_A])
     b = np.ascontiguousarray(cs[:, CASE_B])
@@ -459,7 +463,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 switching = False
                 rack_fires = False
                 counts[r, CNT_STATUS] = BUFFER_FULL
-        if rack_fires and not switching and record_events and ev_count[r] + 1 > ev_cap:
+        if rack_fires and not switching and (
+                (record_events and ev_count[r] + 1 > ev_cap)
+                or (fold_events and fold_room(r, fold) < 1)):
             for p in range(nref):
                 no = heap_push(okk, oi, no, lbv[refl[p]], refl[p])
             nref = 0
@@ -509,7 +515,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 cand[p2 + 1] = q
             for p in range(nhold):
                 nc = heap_push(ck, ci, nc, holdk[p], hold[p])
-            full = record_events and ev_count[r] + ncand + (1 if rack_fires else 0) > ev_cap
+            n_ev = ncand + (1 if rack_fires else 0)
+            full = ((record_events and ev_count[r] + n_ev > ev_cap)
+                    or (fold_events and fold_room(r, fold) < n_ev))
             if step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
                 counts[r, CNT_STATUS] = ZENO
                 full = True
@@ -584,6 +592,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                     record_event(r, t_now, counts[r, CNT_J], RACK_CASE,
                                  1 if rack_dir > 0 else 0, stage, xs, Pn, record_states,
                                  ev_real, ev_int, ev_count)
+                elif fold_events:
+                    fold_event(r, t_now, RACK_CASE, 1 if rack_dir > 0 else 0,
+                               Pn if record_states else t_now, fold)
             if counts[r, CNT_STATUS] == BUFFER_FULL:
                 break
             continue
@@ -600,7 +611,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         else:
             for p in range(ncand):
                 q = cand[p]
-                if sx[q] == step and step > 0.0 and not timec and not (lockout and wait[q] != 0.0):
+                # (folding with states: exactly the states the recording path computes)
+                if (sx[q] == step and step > 0.0 and not timec and not (lockout and wait[q] != 0.0)
+                        and not (fold_events and record_states)):
                     xs[q] = Lv[q]  # it switches at its own exact level crossing
                 else:
                     xs[q] = _case_temp(q, t_now, tc, step, Vr, tref, cref, Tref, Yref, Y, group,
@@ -617,6 +630,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             if record_events:
                 record_event(r, t_now, counts[r, CNT_J], RACK_CASE, 1 if rack_dir > 0 else 0,
                              stage, xs, Pn, record_states, ev_real, ev_int, ev_count)
+            elif fold_events:
+                fold_event(r, t_now, RACK_CASE, 1 if rack_dir > 0 else 0,
+                           Pn if record_states else t_now, fold)
         nsw = 0
         for p in range(ncand):
             q = cand[p]
@@ -683,6 +699,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             if record_events:
                 record_event(r, t_now, counts[r, CNT_J], q, Vr[q], stage, xs, Pn, record_states,
                              ev_real, ev_int, ev_count)
+            elif fold_events:
+                fold_event(r, t_now, q, Vr[q], Pn if record_states else t_now, fold)
         if msum < 0.0:  # rounding of the running sum when all valves close
             msum = 0.0
         # Refined open valves that did not switch go back with their tightened bounds.
@@ -713,7 +731,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
 @njit(cache=True, parallel=True)
 def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x, valve,
                        clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                       sm_count, qstats):
+                       sm_count, qstats, fold):
     """Advance every running trajectory to t_stop with :func:`run_one_queue`."""
     n = x.shape[0]
     for r in prange(n):
@@ -724,7 +742,7 @@ def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x
         # compiled a second time for it (-37 % cold compile, benchmarks/cold_start.py --profile).
         run_one_queue(np.int64(r), t_stop, times, options, cs, stages, control, group, kg, x,
                       valve, clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                      sm_count, qstats)
+                      sm_count, qstats, fold)
 
 
 def k_groups(k):
