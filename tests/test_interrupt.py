@@ -14,16 +14,23 @@ ABORTED = re.compile(r"^refsync: aborted; (\d+) of (\d+) chunks are in the store
                      r"the same command to resume$")
 
 
-def _cmd(store):
-    return [sys.executable, "-m", "refsync.cli.main", *SWEEP, "--store", str(store)]
+def _cmd(store, sweep=SWEEP):
+    return [sys.executable, "-m", "refsync.cli.main", *sweep, "--store", str(store)]
 
 
 @pytest.mark.timeout(600)
-def test_sigint_to_a_running_sweep_stops_it_with_one_line_and_the_rerun_resumes(tmp_path):
+@pytest.mark.parametrize("where", ["worker processes", "in-process worker"])
+def test_sigint_to_a_running_sweep_stops_it_with_one_line_and_the_rerun_resumes(tmp_path,
+                                                                                 where):
+    """Both local clusters: ``--workers 2`` (worker processes) and the default (one Dask
+    worker thread in the sweep's process, whose running chunk is not waited for)."""
+    sweep = SWEEP if where == "worker processes" else \
+        [a for a in SWEEP if a not in ("--workers", "2")]
+    assert len(sweep) == len(SWEEP) - (0 if where == "worker processes" else 2)
     store = tmp_path / "store"
     # Own process group, signalled as a whole: what a terminal's Ctrl-C does (the Dask
     # worker processes get the SIGINT too).
-    proc = subprocess.Popen(_cmd(store), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen(_cmd(store, sweep), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:
@@ -44,7 +51,7 @@ def test_sigint_to_a_running_sweep_stops_it_with_one_line_and_the_rerun_resumes(
     assert 1 <= in_store < total
     assert len(list((store / "chunks").glob("*.done"))) == in_store
 
-    rerun = subprocess.run(_cmd(store), capture_output=True, text=True, timeout=300)
+    rerun = subprocess.run(_cmd(store, sweep), capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     m = re.search(r"(\d+) chunks computed, (\d+) reused from the store", rerun.stdout)
     assert m, rerun.stdout

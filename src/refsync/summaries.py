@@ -201,9 +201,11 @@ class StreamingSummaries:
         if not new.any():
             return
         _, _, _, run_f, run_i = self.fold
-        if self.classify:
-            taken = np.arange(run_f.shape[1]) < new[:, None]   # row-major: by trajectory
-            self._runs.append((np.nonzero(taken)[0], run_f[taken], run_i[taken]))
+        if self.classify:  # row slices (a boolean mask over the buffer costs 10 times more)
+            rows = np.nonzero(new)[0]
+            self._runs.append((np.repeat(rows, new[rows]),
+                               np.concatenate([run_f[r, :new[r]] for r in rows]),
+                               np.concatenate([run_i[r, :new[r]] for r in rows])))
         new[:] = 0
 
     def finish(self) -> TrajectorySummaries:
@@ -217,7 +219,8 @@ class StreamingSummaries:
         else:
             tr, length = np.zeros(0, dtype=np.int64), np.zeros(0)
             ints = np.zeros((0, KS.RI_COLS), dtype=np.int64)
-        order = np.argsort(tr, kind="stable")
+        # each flush is in trajectory order; several are merged (stable: runs stay in order)
+        order = np.argsort(tr, kind="stable") if len(self._runs) > 1 else slice(None)
         have = self.acc_i[:, KS.AI_RUN_LABEL] >= 0 if self.classify else \
             np.zeros(len(self.acc_i), dtype=bool)
         runs = {"trajectory": tr[order], "length_s": length[order],

@@ -71,7 +71,7 @@ from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
 from .hazard import HZ_COLS, clock_candidate, closed_time_lam, closed_time_switch, hazard_cum
 from .heap import heap_pop, heap_push, heapify
 from .rng import uniform01
-from .summaries import fold_event, fold_room
+from .summaries import fold_event, fold_room, fold_stage_change
 
 INF = math.inf
 # Lower bounds are lowered by this much (absolute s, and relative to s and |t|) so that
@@ -593,8 +593,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                                  1 if rack_dir > 0 else 0, stage, xs, Pn, record_states,
                                  ev_real, ev_int, ev_count)
                 elif fold_events:
-                    fold_event(r, t_now, RACK_CASE, 1 if rack_dir > 0 else 0,
-                               Pn if record_states else t_now, fold)
+                    fold_stage_change(r, t_now, Pn if record_states else t_now, fold)
             if counts[r, CNT_STATUS] == BUFFER_FULL:
                 break
             continue
@@ -631,8 +630,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 record_event(r, t_now, counts[r, CNT_J], RACK_CASE, 1 if rack_dir > 0 else 0,
                              stage, xs, Pn, record_states, ev_real, ev_int, ev_count)
             elif fold_events:
-                fold_event(r, t_now, RACK_CASE, 1 if rack_dir > 0 else 0,
-                           Pn if record_states else t_now, fold)
+                fold_stage_change(r, t_now, Pn if record_states else t_now, fold)
         nsw = 0
         for p in range(ncand):
             q = cand[p]

@@ -1,7 +1,7 @@
 """Streaming summaries in fixed memory: the per-event fold and the reducer of event buffers.
 
-:func:`fold_event` folds one event (time, case, new valve, P) of trajectory r into its
-accumulators. The event-queue kernel calls it in its event loop in place of recording the
+:func:`fold_event` folds one valve event (time, case, new valve, P) of trajectory r into its
+accumulators, :func:`fold_stage_change` a stage change of the rack (time, P). The event-queue kernel calls it in its event loop in place of recording the
 event (``options[OPT_FOLD]``, :mod:`refsync.kernels.queue`): nothing is written to the event
 buffers then. :func:`reduce_events` folds the kernels' event buffers (``ev_real``, ``ev_int``,
 ``ev_count`` of :mod:`refsync.kernels.layout`) with the same function, right after a kernel
@@ -89,19 +89,24 @@ def fold_room(r, fold):
 
 
 @njit(cache=True)
+def fold_stage_change(r, t, p, fold):
+    """Fold a stage change of the rack of trajectory r at time t (s), P = p (bar): no valve
+    moves; inside an episode its P counts in the peak."""
+    acc_f, acc_i = fold[1], fold[2]
+    if acc_i[r, AI_N_OPEN] > 0 and p > acc_f[r, AF_EP_PEAK]:
+        acc_f[r, AF_EP_PEAK] = p
+        acc_f[r, AF_EP_PEAK_T] = t
+
+
+@njit(cache=True)
 def fold_event(r, t, case, new, p, fold):
-    """Fold one event of trajectory r: at time t (s) valve ``case`` (0-based; < 0 for a stage
-    change of the rack, which moves no valve) switches to ``new`` (0/1) with P = p (bar)."""
+    """Fold one valve event of trajectory r: at time t (s) valve ``case`` (0-based) switches
+    to ``new`` (0/1) with P = p (bar)."""
     fold_par, acc_f, acc_i, run_f, run_i = fold
     lo = fold_par[FP_LO]
     t_end = fold_par[FP_T_END]
     N = acc_i.shape[1] - AI_COLS
     n_before = acc_i[r, AI_N_OPEN]
-    if case < 0:  # a stage change: no valve moves; inside an episode its P counts
-        if n_before > 0 and p > acc_f[r, AF_EP_PEAK]:
-            acc_f[r, AF_EP_PEAK] = p
-            acc_f[r, AF_EP_PEAK_T] = t
-        return
     # the time since the last valve event, at the count of open valves it had
     ct = _clip(t, lo, t_end)
     acc_f[r, AF_COLS + 2 * N + n_before] += ct - _clip(acc_f[r, AF_LAST_T], lo, t_end)
@@ -133,7 +138,9 @@ def fold_event(r, t, case, new, p, fold):
                            run_i)
 
 
-@njit(cache=True)
+# Inlined into fold_event: a call passing eight arrays costs more than its body (measured:
+# 45 against 35 ns per folded event, paper preset, eps 0.15).
+@njit(cache=True, inline="always")
 def _count_episode(r, peak, start, fold_par, acc_f, acc_i, run_f, run_i):
     acc_f[r, AF_PEAK_SUM] += peak
     if peak > acc_f[r, AF_PEAK_MAX]:
@@ -172,7 +179,11 @@ def reduce_events(ev_real, ev_int, ev_count, use_p, fold):
         for e in range(ev_count[r]):
             t = ev_real[r, e, EV_T]
             p = ev_real[r, e, 1 + N] if use_p else t
-            fold_event(r, t, ev_int[r, e, EVI_CASE], ev_int[r, e, EVI_VALVE], p, fold)
+            case = ev_int[r, e, EVI_CASE]
+            if case < 0:
+                fold_stage_change(r, t, p, fold)
+            else:
+                fold_event(r, t, case, ev_int[r, e, EVI_VALVE], p, fold)
 
 
 @njit(cache=True)

@@ -397,8 +397,10 @@ def _connect(address: str, timeout: float, source: str):
             from None
 
 
-def _local_cluster(n_workers: int, log_path: Path):
-    """A local cluster whose worker processes write their stderr to ``log_path``.
+def _local_cluster(n_workers: int, log_path: Path, processes: bool = True):
+    """A local cluster whose worker processes write their stderr to ``log_path``; with
+    ``processes=False`` one worker inside this process (one thread: each chunk runs the
+    kernel on all cores), which pays no second round of imports and numba cache loads.
 
     A Ctrl-C at a terminal reaches the whole process group, worker processes included: they
     ignore SIGINT once started (:mod:`refsync.sweeps._worker_setup`), and one that gets it
@@ -409,16 +411,32 @@ def _local_cluster(n_workers: int, log_path: Path):
     """
     from distributed import Client, LocalCluster
     with interrupt.sigint_deferred(raise_after=True), _stderr_to(log_path):
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None,
-                               silence_logs=logging.CRITICAL,
-                               preload=["refsync.sweeps._worker_setup"])
+        if processes:
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None,
+                                   silence_logs=logging.CRITICAL,
+                                   preload=["refsync.sweeps._worker_setup"])
+        else:
+            cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
         try:
             client = Client(cluster, set_as_default=False)
         except BaseException:
             cluster.close()
             raise
     return cluster, client
+
+
+def _abandon_in_process(cluster, client) -> None:
+    """Ctrl-C with an in-process worker busy: the process is about to exit with the
+    interrupt's one line; close the cluster without waiting for the chunk its thread runs
+    (the thread is a daemon: the process's exit ends it)."""
+    with contextlib.suppress(Exception):
+        client.close(timeout=1)
+    with contextlib.suppress(Exception):
+        for worker in list(cluster.workers.values()):
+            cluster.sync(worker.close, executor_wait=False, timeout=1)
+        cluster.close(timeout=1)
 
 
 def _stop_local_workers(cluster) -> None:
@@ -546,6 +564,8 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
     run_id = uuid.uuid4().hex[:12]
     computed = 0
     chunks: list = []
+    in_process = False    # the local cluster's worker is a thread of this process
+    abandoned = False     # Ctrl-C with such a worker: its running chunk is not waited for
     try:
         chunks = [c for t in spec.tasks() for c in spec.chunks(t)]
         todo = [c for c in chunks if not st.is_complete(c.name)]
@@ -553,7 +573,12 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
                scheduler=scheduler, workers=workers, threads=threads)
         unit = "chunk" if getattr(spec, "chunk", 0) else "task"
         if todo:
-            if client is None:
+            if client is None and workers is None and len(todo) > 1:
+                # The default: one Dask worker in this process, each chunk on all cores.
+                cluster, client = _local_cluster(1, st.path / WORKER_LOG, processes=False)
+                in_process = True
+                kthreads = threads or _cores()
+            elif client is None:
                 n_workers = min(workers or _cores(), len(todo))
                 if n_workers > 1:
                     cluster, client = _local_cluster(n_workers, st.path / WORKER_LOG)
@@ -589,6 +614,7 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
                 # the run is over, and its one line says so.
                 logging.disable(logging.CRITICAL)
                 _stop_local_workers(cluster)
+                abandoned = in_process
             done = sum(st.is_complete(c.name) for c in chunks)
             st.log("run-interrupted", run=run_id, computed=computed, complete=done)
         raise interrupt.Interrupted(
@@ -596,10 +622,15 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
             "same command to resume") from None
     finally:
         with interrupt.sigint_deferred():
-            if client is not None:
-                client.close()
-            if cluster is not None:
-                cluster.close()
+            if abandoned:
+                # A thread cannot be stopped, and closing the cluster would wait for the chunk
+                # it runs (minutes for a long one): leave it to the process's exit.
+                _abandon_in_process(cluster, client)
+            else:
+                if client is not None:
+                    client.close()
+                if cluster is not None:
+                    cluster.close()
             st.close()
 
 

@@ -123,6 +123,10 @@ class SweepStore:
         self.path = Path(path)
         self.manifest = manifest
         self._lock_fd = lock_fd
+        # The chunks this object wrote, as read_chunk would read them back (decoded from the
+        # very dataset written): the summary at the end of a run reads them from memory,
+        # not from disk (21 ms a chunk of 100 trajectories over 1e6 s, docs/performance.md).
+        self._written: dict = {}
 
     # -- opening ------------------------------------------------------------------------
     @classmethod
@@ -297,10 +301,13 @@ class SweepStore:
         _fsync_dir(nc.parent)
         _atomic_write_bytes(self.marker_path(name), (json.dumps(
             {"bytes": size, "sha256": digest, "written": time.time()}) + "\n").encode())
+        self._written[name] = dataset_chunk(ds)
         return nc
 
     def read_chunk(self, name: str) -> dict:
         """The dict :meth:`write_chunk` was given (arrays as numpy arrays)."""
+        if name in self._written:
+            return self._written[name]
         import xarray as xr
         with xr.open_dataset(self.chunk_path(name), engine="netcdf4") as ds:
             ds.load()
