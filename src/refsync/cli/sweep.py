@@ -60,7 +60,8 @@ FLAGS = {"plants": "--preset", "epsilon": "--epsilon", "cases": "--cases", "cloc
 @click.option("--connect-timeout", default="5", show_default=True, metavar="S",
               help="Seconds to wait for --scheduler to answer.")
 @click.option("--workers", default=None, metavar="K",
-              help="Local worker processes (default all cores; 1 runs in this process).")
+              help="Local worker processes (default: one Dask worker in this process, "
+                   "each chunk on all cores; 1 runs in this process without Dask).")
 @click.option("--threads", default=None, metavar="K",
               help="Kernel threads per task (default: cores / workers locally, 1 on a cluster).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list, one object per task.")

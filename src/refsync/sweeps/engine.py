@@ -14,11 +14,15 @@ Where the chunks run:
 * ``scheduler="tcp://HOST:PORT"``: an existing Dask scheduler (``dask scheduler`` and
   ``dask worker``); every chunk runs the kernel on ``threads`` threads (default 1: the
   workers' threads are the parallelism).
-* otherwise, ``workers`` > 1 (default: all cores): a ``distributed.LocalCluster`` of that many
-  single-threaded worker processes on 127.0.0.1, each chunk on ``threads`` kernel threads
-  (default cores // workers);
-* ``workers=1``, or a single chunk left to run: in this process, on ``threads`` kernel threads
-  (default all cores).
+* by default (``workers`` not given): a ``distributed.LocalCluster(processes=False)`` with one
+  single-threaded worker inside this process, each chunk on ``threads`` kernel threads
+  (default all cores). The worker shares this process's imports and loaded numba kernels
+  (a worker process pays about 2 s of them again, docs/performance.md); on Ctrl-C its running
+  chunk is abandoned, not waited for;
+* ``workers`` > 1: a ``distributed.LocalCluster`` of that many single-threaded worker
+  processes on 127.0.0.1, each chunk on ``threads`` kernel threads (default cores // workers);
+* ``workers=1``, or a single chunk left to run: in this process without Dask, on ``threads``
+  kernel threads (default all cores).
 
 Dask reruns the chunks of a worker that dies (up to ``distributed.scheduler.allowed-failures``
 times); chunks are pure functions of their inputs, so a rerun gives the same numbers.
@@ -491,7 +495,8 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         complete chunks are not recomputed) when it was made with the same sweep, and refused
         (:class:`InputError`, the folder left untouched) otherwise.
     scheduler : address of a running Dask scheduler (``tcp://HOST:PORT``); default: run locally.
-    workers : local worker processes (default: all cores; 1 runs in this process).
+    workers : local worker processes (default: one Dask worker inside this process, each
+        chunk on all cores; 1 runs in this process without Dask).
     threads : kernel threads per chunk (default: see the module docstring).
     progress : progress bar with an ETA on stderr (default: when stderr is a terminal).
     extend : accept a store made with the same fixed parameters and another grid, adding the
