@@ -40,6 +40,11 @@ from numba import njit, prange
 
 from .layout import EV_T, EVI_CASE, EVI_VALVE
 
+# fold_event, fold_stage_change and fold_room are inlined into their callers (numba's
+# inline="always"): a call into them from the event-queue kernel passes five arrays and
+# their reference counts, which cost more than the fold itself (benchmarks/
+# sweep_chunk_split.py, docs/performance.md).
+
 # fold_par entries
 FP_LO = 0          # s, start of the counted window
 FP_T_END = 1       # s, its end
@@ -80,7 +85,7 @@ def _clip(t, lo, hi):
     return min(max(t, lo), hi)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fold_room(r, fold):
     """Events trajectory r may still fold before its dwell-run buffer must be flushed."""
     run_f = fold[3]
@@ -88,7 +93,7 @@ def fold_room(r, fold):
     return run_f.shape[1] - acc_i[r, AI_RUNS_NEW]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fold_stage_change(r, t, p, fold):
     """Fold a stage change of the rack of trajectory r at time t (s), P = p (bar): no valve
     moves; inside an episode its P counts in the peak."""
@@ -98,7 +103,7 @@ def fold_stage_change(r, t, p, fold):
         acc_f[r, AF_EP_PEAK_T] = t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fold_event(r, t, case, new, p, fold):
     """Fold one valve event of trajectory r: at time t (s) valve ``case`` (0-based) switches
     to ``new`` (0/1) with P = p (bar)."""
@@ -167,6 +172,16 @@ def _count_episode(r, peak, start, fold_par, acc_f, acc_i, run_f, run_i):
     acc_f[r, AF_RUN_START] = start
 
 
+@njit(cache=True)
+def _fold_buffered(r, t, case, new, p, fold):
+    """One buffered event (``case`` < 0: a stage change). A plain call: numba's inlining of
+    fold_event straight into the prange body of reduce_events folds nothing (measured)."""
+    if case < 0:
+        fold_stage_change(r, t, p, fold)
+    else:
+        fold_event(r, t, case, new, p, fold)
+
+
 @njit(cache=True, parallel=True)
 def reduce_events(ev_real, ev_int, ev_count, use_p, fold):
     """Fold the buffered events of every trajectory into its accumulators (see the module
@@ -179,11 +194,7 @@ def reduce_events(ev_real, ev_int, ev_count, use_p, fold):
         for e in range(ev_count[r]):
             t = ev_real[r, e, EV_T]
             p = ev_real[r, e, 1 + N] if use_p else t
-            case = ev_int[r, e, EVI_CASE]
-            if case < 0:
-                fold_stage_change(r, t, p, fold)
-            else:
-                fold_event(r, t, case, ev_int[r, e, EVI_VALVE], p, fold)
+            _fold_buffered(r, t, ev_int[r, e, EVI_CASE], ev_int[r, e, EVI_VALVE], p, fold)
 
 
 @njit(cache=True)
