@@ -15,6 +15,7 @@ from .errors import SimulationError, ZenoError
 from .kernels import ensemble as K
 from .kernels import layout as LY
 from .kernels import queue as Q
+from .kernels import small as SM
 from .kernels.rng import seed_states
 from .model.parameters import Plant
 from .model.remedies import Remedy
@@ -30,12 +31,24 @@ BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~
 # "auto": the event-queue kernel (kernels/queue.py, cost per event independent of N) for the
 # exact method with the distance clock, and for the exact method without noise (eps = 0 for
 # every case: the clock does not matter, and every clock then gives bit-identical events);
-# the dense kernel (kernels/ensemble.py) otherwise. "dense" forces the dense kernel (tests
-# compare the two). Both remedies (dither, lockout) run on both kernels.
+# the dense kernel (kernels/ensemble.py) otherwise; of the event-queue runs, those with at
+# most SMALL_MAX_CASES cases, no rack and no remedy (distance clock or eps = 0) take the
+# small-N scan (kernels/small.py). "dense" forces the dense kernel, "queue" the event queue
+# where it applies (tests compare them). Both remedies (dither, lockout) run on the dense
+# and event-queue kernels.
 KERNEL = "auto"
+SMALL_MAX_CASES = 8
 
 
 LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its counters
+
+
+def _use_small_kernel(method: int, clock: int, eps, n_cases: int, has_rack: bool = False,
+                      remedy: Remedy | None = None) -> bool:
+    if KERNEL not in ("auto", "small") or has_rack or remedy is not None:
+        return False
+    return (method == K.METHOD_EXACT and n_cases <= SMALL_MAX_CASES
+            and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0)))
 
 
 def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
@@ -57,10 +70,10 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
 QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack
 
 
-def _record_kernel_stats(use_queue: bool, qstats) -> None:
+def _record_kernel_stats(use_queue: bool, qstats, use_small: bool = False) -> None:
     LAST_KERNEL_STATS.clear()
-    LAST_KERNEL_STATS["kernel"] = "queue" if use_queue else "dense"
-    if use_queue:
+    LAST_KERNEL_STATS["kernel"] = "small" if use_small else "queue" if use_queue else "dense"
+    if use_queue and not use_small:
         LAST_KERNEL_STATS.update({k: int(v_) for k, v_ in zip(Q.QSTATS, qstats.sum(axis=0))})
 # --- end of kernel dispatch ----------------------------------------------------------------
 
@@ -252,6 +265,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     K.init_remedy(control, noise_state, rng)
     K.init_levels(method, clock, cases, x, valve, noise_state, rng)
     use_queue = _use_queue_kernel(method, clock, eps, has_rack, remedy)
+    use_small = use_queue and _use_small_kernel(method, clock, eps, N, has_rack, remedy)
     if use_queue:
         k_group, k_values = Q.k_groups(cases[:, LY.CASE_K])
     qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
@@ -295,7 +309,11 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         t_stop = t_end if c == n_chunks else t0 + (t_end - t0) * c / n_chunks
         while True:
             started = time.perf_counter()
-            if use_queue:
+            if use_small:
+                SM.run_ensemble_small(t_stop, times, options, cases, stage_table, control, x,
+                                      valve, clock_state, counts, noise_state, rng, ev_real,
+                                      ev_int, ev_count, sm_x, sm_v, sm_count)
+            elif use_queue:
                 Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
                                      k_group, k_values, x, valve, clock_state, counts,
                                      noise_state, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
@@ -336,7 +354,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         bar.close()
     if not (t >= t_end).all():
         raise SimulationError("the kernel stopped before t_end; this is a bug")
-    _record_kernel_stats(use_queue, qstats)
+    _record_kernel_stats(use_queue, qstats, use_small)
 
     events = _events_frame(chunks, N, record_states, has_rack)
     if narrow:

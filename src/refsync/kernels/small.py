@@ -1,0 +1,253 @@
+"""The small-N kernel: exact simulation of plants with a few display cases (N = 2 in the
+paper) by a plain scan over the cases at every switching event.
+
+It runs the same hybrid system, noise and event rules as the event-queue kernel
+(:func:`refsync.kernels.queue.run_one_queue`) and the dense kernel
+(:func:`refsync.kernels.ensemble.run_one_exact`) for the exact method with the distance clock
+(any eps, including 0 and per-case values; with eps = 0 for every case, any clock), on plants
+without a compressor rack and without a remedy, and gives their events up to rounding
+(``tests/test_kernel_small.py``). :func:`refsync.simulate` chooses it for N up to
+``refsync.simulation.SMALL_MAX_CASES``; the others take the event-queue or dense kernel.
+
+Why a third kernel: at N = 2 the event queue's machinery (two heaps, pressure-band lower
+bounds with a ``log1p`` each, band resets, pressure accumulators, counters) costs more than it
+saves; a scan over two cases needs none of it (``docs/performance.md``, "Against a plain C
+loop"). Per switching event:
+
+* **Closed valves** switch at a time that does not depend on P: the crossing of the closed
+  flow (closed form, :func:`refsync.kernels.flows.closed_cross_up`) is computed once, when
+  the valve closes (or at the start of a call), and kept relative to the valve's stored
+  state. Their temperature is evaluated only when needed (a recorded state, a sample, the
+  end of the call).
+* **Open valves** are advanced to every event (their flow depends on P) and their crossing
+  is found again in every mode (:func:`refsync.kernels.flows.open_cross_guess`, started from
+  the crossing found in the previous mode; :func:`refsync.kernels.flows.open_cross` where
+  the frozen-pressure bracket is not finite).
+* The next switching is the least of the N times; the cases within the tie tolerance
+  (``TIE_RTOL`` relative, at least ``TIE_ATOL`` s) switch at that instant, one jump each, in
+  case order, each followed by its one draw (:func:`refsync.kernels.ensemble._new_level`).
+* **Time** is a compensated sum (``t + tc``) as in the event-queue kernel, so that a closed
+  valve's age is the sum of the steps since it was stored.
+
+Buffers (a stop before an instant when fewer than N event slots are left, or when the samples
+of the step do not fit), resumption across calls, sample recording and Zeno detection follow
+the dense kernel.
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
+                       METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
+                       record_event, samples_before)
+from .flows import closed_cross_up, open_cross, open_cross_guess, open_state, temp_closed
+from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
+                     CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STATUS, NOISE_LEV,
+                     OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
+                     STAGE_ALPHA, STAGE_BETA)
+
+INF = math.inf
+
+
+@njit(cache=True)
+def _closed_temp(cs, q, Tref, d):
+    """Temperature (degrees C) of closed case q d seconds after its stored state Tref."""
+    return temp_closed(Tref, cs[q, CASE_A], cs[q, CASE_B], d)
+
+
+@njit(cache=True)
+def _open_temp(cs, q, T, Pinf, dP, alpha, s):
+    """Temperature (degrees C) of open case q s seconds into the mode (Pinf, dP, alpha), from
+    T now."""
+    return open_state(T, cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf, dP, alpha, s)[0]
+
+
+@njit(cache=True)
+def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
+                  counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
+    """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is
+    not read: no rack, no remedy)."""
+    t0 = times[RUN_T0]
+    t_end = times[RUN_T_END]
+    sample_dt = times[RUN_SAMPLE_DT]
+    record_events = options[OPT_RECORD_EVENTS] != 0
+    record_states = options[OPT_RECORD_STATES] != 0
+    alpha = stages[0, STAGE_ALPHA]
+    beta = stages[0, STAGE_BETA]
+    N = valve.shape[1]
+    xr = x[r]
+    Tr = xr[:N]
+    Vr = valve[r]
+    lev = noise[r, NOISE_LEV]
+    ev_cap = ev_real.shape[1]
+    t_now = clock_state[r, CLK_T]
+    tc = 0.0                  # compensation: the clock is t_now + tc
+    Pn = xr[N]
+
+    Lv = np.empty(N)          # level of the active facet, degrees C
+    Tref = np.empty(N)        # open: temperature at t_now; closed: at tref (degrees C)
+    tref = np.empty(N)        # closed: time of the stored state, s (and cref: its compensation)
+    cref = np.zeros(N)
+    scr = np.empty(N)         # closed: crossing time relative to tref, s
+    sx = np.empty(N)          # switching time relative to t_now, s
+    tx = np.full(N, -INF)     # open: the crossing found in the previous mode (absolute s)
+    xs = np.empty(N)          # states at the switching instant
+    msum = 0.0
+    for q in range(N):
+        e = cs[q, CASE_EPS]
+        tref[q] = t_now
+        Tref[q] = Tr[q]
+        if Vr[q]:
+            msum += cs[q, CASE_M]
+            Lv[q] = cs[q, CASE_TL] - lev[q] if e > 0.0 else cs[q, CASE_TL]
+        else:
+            Lv[q] = cs[q, CASE_TU] + lev[q] if e > 0.0 else cs[q, CASE_TU]
+            scr[q] = closed_cross_up(Tr[q], cs[q, CASE_A], cs[q, CASE_B], Lv[q])
+
+    zero_steps = 0
+    while t_now < t_stop:
+        if record_events and ev_count[r] + N > ev_cap:
+            counts[r, CNT_STATUS] = BUFFER_FULL
+            break
+        Pinf = (beta + msum) / alpha
+        dP = Pn - Pinf
+        s_best = INF
+        for q in range(N):
+            if Vr[q]:
+                # The crossing found in the previous mode is an excellent first guess.
+                s = open_cross_guess(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf,
+                                     dP, alpha, Lv[q], -1.0, tx[q] - (t_now + tc))
+                if s == -1.0:
+                    s = open_cross(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf,
+                                   dP, alpha, Lv[q], -1.0, 0.0)
+                tx[q] = t_now + (tc + s)
+            else:
+                s = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
+            sx[q] = s
+            if s < s_best:
+                s_best = s
+
+        step = s_best
+        switching = True
+        if t_now + step > t_stop:
+            step = t_stop - t_now
+            switching = False
+        if sample_dt > 0.0:
+            # Stop short of the step if the samples it spans do not fit.
+            room = sm_x.shape[1] - sm_count[r]
+            if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
+                step = t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now
+                switching = False
+                counts[r, CNT_STATUS] = BUFFER_FULL
+        tol = max(TIE_ATOL, TIE_RTOL * s_best)
+        if switching and step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
+            counts[r, CNT_STATUS] = ZENO
+            break
+
+        if sample_dt > 0.0:
+            inclusive = (not switching) and t_now + step >= t_end
+            while True:
+                tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
+                if tau > t_now + step or (tau == t_now + step and not inclusive):
+                    break
+                if sm_count[r] >= sm_x.shape[1]:
+                    counts[r, CNT_STATUS] = BUFFER_FULL
+                    break
+                s = tau - t_now
+                c = sm_count[r]
+                for q in range(N):
+                    if Vr[q]:
+                        sm_x[r, c, q] = _open_temp(cs, q, Tref[q], Pinf, dP, alpha, s)
+                    else:
+                        sm_x[r, c, q] = _closed_temp(cs, q, Tref[q], ((t_now - tref[q])
+                                                                      + (tc - cref[q])) + s)
+                    sm_v[r, c, q] = Vr[q]
+                sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
+                sm_count[r] = c + 1
+                counts[r, CNT_KSAMPLE] += 1
+
+        # States at t_now + step: open valves always (their flow depends on P); closed ones
+        # where recorded or switching. A valve switching at its own exact crossing is at its
+        # level by construction.
+        for q in range(N):
+            exact = switching and sx[q] == step and step > 0.0 and not record_states
+            if Vr[q]:
+                xs[q] = Lv[q] if exact else _open_temp(cs, q, Tref[q], Pinf, dP, alpha, step)
+                Tref[q] = xs[q]
+            elif record_states or (switching and sx[q] - s_best <= tol):
+                if exact:
+                    xs[q] = Lv[q]
+                else:
+                    xs[q] = _closed_temp(cs, q, Tref[q], ((t_now - tref[q]) + (tc - cref[q]))
+                                         + step)
+        if step > 0.0:
+            Pn = Pinf + dP * math.exp(-alpha * step)
+        if not switching:
+            t_new = t_stop if step == t_stop - t_now else t_now + step
+            tc += step - (t_new - t_now)  # exact: t_new and t_now are close
+            t_now = t_new
+            if counts[r, CNT_STATUS] == BUFFER_FULL:
+                break
+            continue
+        if step == 0.0:
+            zero_steps += 1
+        else:
+            zero_steps = 0
+        t_new = t_now + step
+        bb = t_new - t_now
+        tc += (t_now - (t_new - bb)) + (step - bb)  # TwoSum: the rounding error of t_new
+        t_now = t_new
+
+        # The switchings at this instant, in case order, one draw each.
+        for q in range(N):
+            if sx[q] - s_best > tol:
+                continue
+            v = 1 - Vr[q]
+            Vr[q] = v
+            msum += cs[q, CASE_M] if v else -cs[q, CASE_M]
+            counts[r, CNT_J] += 1
+            e = cs[q, CASE_EPS]
+            U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, e, rng[r])
+            lev[q] = U
+            Tref[q] = xs[q]
+            if v:
+                Lv[q] = cs[q, CASE_TL] - U if e > 0.0 else cs[q, CASE_TL]
+                tx[q] = -INF
+            else:
+                Lv[q] = cs[q, CASE_TU] + U if e > 0.0 else cs[q, CASE_TU]
+                tref[q] = t_now
+                cref[q] = tc
+                scr[q] = closed_cross_up(xs[q], cs[q, CASE_A], cs[q, CASE_B], Lv[q])
+            if record_events:
+                record_event(r, t_now, counts[r, CNT_J], q, v, 0, xs, Pn, record_states,
+                             ev_real, ev_int, ev_count)
+        if msum < 0.0:  # rounding of the running sum when all valves close
+            msum = 0.0
+
+    # Write the lazily held closed states back at t_now.
+    for q in range(N):
+        if Vr[q]:
+            Tr[q] = Tref[q]
+        else:
+            Tr[q] = _closed_temp(cs, q, Tref[q], (t_now - tref[q]) + (tc - cref[q]))
+    xr[N] = Pn
+    clock_state[r, CLK_T] = t_now
+    if t_now >= t_end:
+        counts[r, CNT_STATUS] = FINISHED
+
+
+@njit(cache=True, parallel=True)
+def run_ensemble_small(t_stop, times, options, cs, stages, control, x, valve, clock_state,
+                       counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
+    """Advance every running trajectory to t_stop with :func:`run_one_small`."""
+    n = x.shape[0]
+    for r in prange(n):
+        if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
+            continue
+        counts[r, CNT_STATUS] = RUNNING
+        # np.int64(r): prange's index is unsigned in the loop body, and the callee would be
+        # compiled a second time for it (benchmarks/cold_start.py --profile).
+        run_one_small(np.int64(r), t_stop, times, options, cs, stages, control, x, valve,
+                      clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                      sm_count)
