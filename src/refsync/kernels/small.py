@@ -64,6 +64,18 @@ def _open_temp(cs, q, T, Pinf, dP, alpha, s):
 
 
 @njit(cache=True)
+def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L):
+    """The open valve's crossing of L (s) with the pressure transient dropped:
+    T(s) = Tinf + A exp(-k s) + B exp(-alpha s) without the B term; -inf where it has none.
+    The starting point of :func:`refsync.kernels.flows.open_cross_guess` by default."""
+    if not (k > 0.0 and k != alpha):
+        return -INF
+    Tinf = (g * Pinf + f) / k
+    q = (T0 - Tinf - g * dP / (k - alpha)) / (L - Tinf)
+    return math.log(q) / k if q > 1.0 else -INF
+
+
+@njit(cache=True)
 def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
                   counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
     """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is
@@ -92,6 +104,12 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     scr = np.empty(N)         # closed: crossing time relative to tref, s
     sx = np.empty(N)          # switching time relative to t_now, s
     tx = np.full(N, -INF)     # open: the crossing found in the previous mode (absolute s)
+    # At an opening, the crossing found at the case's previous opening, shifted by the change
+    # of the transient-free crossing since then, starts the iteration: two evaluations of the
+    # flow instead of three on the presets (the transient-free crossing alone is 50 % off).
+    s_open = np.full(N, -INF)  # crossing found at the previous opening, s after it
+    s_slow = np.full(N, -INF)  # the transient-free crossing then, s
+    rs = rng[r]
     xs = np.empty(N)          # states at the switching instant
     msum = 0.0
     for q in range(N):
@@ -115,12 +133,22 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         s_best = INF
         for q in range(N):
             if Vr[q]:
-                # The crossing found in the previous mode is an excellent first guess.
-                s = open_cross_guess(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf,
-                                     dP, alpha, Lv[q], -1.0, tx[q] - (t_now + tc))
+                kq = cs[q, CASE_K]
+                gq = cs[q, CASE_G]
+                fq = cs[q, CASE_F]
+                opening = tx[q] == -INF
+                if opening:
+                    x0 = _slow_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q])
+                    guess = s_open[q] + (x0 - s_slow[q]) if s_open[q] > -INF and x0 > -INF else -INF
+                else:
+                    # The crossing found in the previous mode is an excellent first guess.
+                    guess = tx[q] - (t_now + tc)
+                s = open_cross_guess(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, guess)
                 if s == -1.0:
-                    s = open_cross(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf,
-                                   dP, alpha, Lv[q], -1.0, 0.0)
+                    s = open_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, 0.0)
+                if opening and x0 > -INF and s < INF:
+                    s_open[q] = s
+                    s_slow[q] = x0
                 tx[q] = t_now + (tc + s)
             else:
                 s = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
@@ -208,7 +236,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             msum += cs[q, CASE_M] if v else -cs[q, CASE_M]
             counts[r, CNT_J] += 1
             e = cs[q, CASE_EPS]
-            U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, e, rng[r])
+            U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, e, rs)
             lev[q] = U
             Tref[q] = xs[q]
             if v:
