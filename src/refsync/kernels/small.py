@@ -34,20 +34,42 @@ of the step do not fit), resumption across calls, sample recording and Zeno dete
 the dense kernel.
 """
 import math
+import types
 
 import numpy as np
 from numba import njit, prange
 
+from . import flows
+
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
                        record_event, samples_before)
-from .flows import closed_cross_up, open_cross, open_cross_guess, open_state, temp_closed
+from .flows import open_cross
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STATUS, NOISE_LEV,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
                      STAGE_ALPHA, STAGE_BETA)
 
 INF = math.inf
+
+
+def _inlined(module, names):
+    """The numba functions ``names`` of ``module`` (and their calls among themselves) compiled
+    once more to be inlined where this kernel calls them (numba's ``inline="always"``): the
+    same source and the same arithmetic, without a function call per flow evaluation. numba
+    does not inline across compiled functions otherwise; on the paper preset the calls cost
+    12 % of the kernel's time (docs/performance.md, "Against a plain C loop")."""
+    scope = dict(vars(module))
+    for name in names:
+        py = getattr(module, name).py_func
+        scope[name] = njit(inline="always")(types.FunctionType(py.__code__, scope, name,
+                                                               py.__defaults__, py.__closure__))
+    return [scope[name] for name in names]
+
+
+(closed_cross_up, open_cross_guess, open_state, temp_closed) = _inlined(flows, (
+    "closed_cross_up", "open_cross_guess", "open_state", "temp_closed", "_newton_bracketed",
+    "frozen_cross", "phi"))[:4]
 
 
 @njit(cache=True)
