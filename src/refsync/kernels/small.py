@@ -97,7 +97,9 @@ def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L):
     return math.log(q) / k if q > 1.0 else -INF
 
 
-@njit(cache=True)
+# error_model="numpy": no zero-divisor check before each division of the inlined flows (a
+# division by zero would be a bug either way; the results are the same).
+@njit(cache=True, error_model="numpy")
 def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
                   counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
     """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is
