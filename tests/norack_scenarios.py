@@ -9,12 +9,14 @@ import refsync.simulation as S
 from refsync.noise.thickening import NoiseSpec
 
 SCENARIOS = {
-    # name: (preset, n_cases, eps, clock, method, dt, kernel, n, t_end, init)
-    "paper_det_queue": ("paper", None, 0.0, "distance", "exact", None, "auto", 1, 3000.0,
+    # name: (preset, n_cases, eps, clock, method, dt, kernel, n, t_end, init); the "_queue"
+    # scenarios of N = 2 force the event queue ("auto" runs kernels/small.py there, which
+    # gives these events to rounding: tests/test_kernel_small.py)
+    "paper_det_queue": ("paper", None, 0.0, "distance", "exact", None, "queue", 1, 3000.0,
                         [0.0, 2.5, 0.8]),
     "paper_det_dense": ("paper", None, 0.0, "distance", "exact", None, "dense", 1, 3000.0,
                         [0.0, 2.5, 0.8]),
-    "paper_dist_queue": ("paper", None, 0.1, "distance", "exact", None, "auto", 3, 3000.0,
+    "paper_dist_queue": ("paper", None, 0.1, "distance", "exact", None, "queue", 3, 3000.0,
                          [1.0, 3.0, 0.5]),
     "paper_dist_dense": ("paper", None, 0.1, "distance", "exact", None, "dense", 3, 3000.0,
                          [1.0, 3.0, 0.5]),
@@ -30,7 +32,7 @@ SCENARIOS = {
                        [1.0, 3.0, 0.5]),
     "paper_sampled": ("paper", None, 0.2, "time", "sampled", 1.0, "auto", 2, 1500.0,
                       [1.0, 3.0, 0.5]),
-    "physical_dist_queue": ("physical", None, 0.1, "distance", "exact", None, "auto", 2,
+    "physical_dist_queue": ("physical", None, 0.1, "distance", "exact", None, "queue", 2,
                             5000.0, [0.0, 2.5, 0.8]),
     "physical10_dist_queue": ("physical", 10, 0.1, "distance", "exact", None, "auto", 2,
                               2000.0, None),

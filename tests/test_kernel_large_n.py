@@ -83,7 +83,7 @@ def test_same_events_paper_n2(eps, monkeypatch):
     plant = refsync.preset("paper")
     init = [[0.0, 0.0, 15.23], [0.0, 2.5, 0.068]]
     dense = run(plant, 1e5, init, "dense", monkeypatch, eps=eps)
-    queue = run(plant, 1e5, init, "auto", monkeypatch, eps=eps)
+    queue = run(plant, 1e5, init, "queue", monkeypatch, eps=eps)  # "auto": kernels/small.py
     assert_same_events(dense, queue)
     if eps == 0.0:
         e = queue.events[queue.events.trajectory == 0]
@@ -139,10 +139,10 @@ def test_arclength_clock_uses_the_dense_kernel(monkeypatch):
     S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1, clock="arclength"),
                progress=False)
     assert S.LAST_KERNEL_STATS["kernel"] == "dense"
-    for clock in ("distance", "time"):
+    for clock, kernel in (("distance", "small"), ("time", "queue")):  # N = 2: kernels/small.py
         S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1, clock=clock),
                    progress=False)
-        assert S.LAST_KERNEL_STATS["kernel"] == "queue"
+        assert S.LAST_KERNEL_STATS["kernel"] == kernel
 
 
 @pytest.mark.parametrize("n_cases,eps,t_end", [(None, 0.1, 2e4), (10, 0.2, 5e3), (50, 0.1, 2e3)])
@@ -189,7 +189,7 @@ def test_per_case_eps_open_start_and_threshold_start(monkeypatch):
     valves = [0, 1, 0, 0, 1, 1, 0, 0]
     kw = dict(eps=eps, valves=valves)
     dense = run(plant, 2e4, [init], "dense", monkeypatch, **kw)
-    queue = run(plant, 2e4, [init], "auto", monkeypatch, **kw)
+    queue = run(plant, 2e4, [init], "queue", monkeypatch, **kw)  # "auto": kernels/small.py
     assert_same_events(dense, queue)
     first = queue.events[queue.events.trajectory == 0].iloc[:2]
     assert list(first.t) == [0.0, 0.0] and list(first.case) == [1, 4]

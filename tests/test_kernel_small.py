@@ -241,3 +241,24 @@ def test_zeno_and_full_buffer_status():
     assert cap - plant.n_cases < ev_count[0] <= cap
     assert counts[0, LY.CNT_J] == ev_count[0]
     assert 0.0 < args[8][0, LY.CLK_T] < 1e5
+
+
+@pytest.mark.parametrize("name", ["paper_det_queue", "paper_dist_queue", "physical_dist_queue"])
+def test_stored_events_of_before_issue_10(name, monkeypatch):
+    """The N = 2 scenarios of tests/test_norack_bitwise.py (expectations stored with the
+    event-queue kernel of commit 80f2c95, which that test checks bit for bit on the event
+    queue): the small kernel gives the same events, times and states to rounding."""
+    import norack_scenarios as NS
+    from test_norack_bitwise import DATA
+    sc = list(NS.SCENARIOS[name])
+    assert sc[6] == "queue"
+    sc[6] = "auto"
+    monkeypatch.setitem(NS.SCENARIOS, name, tuple(sc))
+    ev, final = NS.run_scenario(name)
+    assert S.LAST_KERNEL_STATS["kernel"] == "small"
+    assert len(ev["t"]) > 10
+    for c in ("trajectory", "j", "case", "valve"):
+        np.testing.assert_array_equal(ev[c], DATA[f"{name}/{c}"], err_msg=c)
+    for c in [c for c in ev if c.startswith("T_")] + ["t", "P"]:
+        np.testing.assert_allclose(ev[c], DATA[f"{name}/{c}"], rtol=0, atol=ATOL_X, err_msg=c)
+    np.testing.assert_allclose(final, DATA[f"{name}/final"], rtol=0, atol=ATOL_X)

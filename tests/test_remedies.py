@@ -70,8 +70,8 @@ def test_dither_with_noise_needs_level_plus_eps_below_half_band():
 @pytest.mark.parametrize("kind", ["dither", "lockout"])
 def test_level_zero_is_the_untreated_plant(kind):
     plant = refsync.preset("paper")
-    base, _ = run(plant, 2e4, PAPER_INIT)
-    same, _ = run(plant, 2e4, PAPER_INIT, remedy=Remedy(kind, 0.0))
+    base, _ = run(plant, 2e4, PAPER_INIT, kernel="queue")  # the remedies' kernel ("auto":
+    same, _ = run(plant, 2e4, PAPER_INIT, remedy=Remedy(kind, 0.0))  # kernels/small.py)
     np.testing.assert_array_equal(base.events["t"], same.events["t"])
     np.testing.assert_array_equal(base.events["case"], same.events["case"])
     assert same.provenance["remedy"] == {"kind": kind, "level": 0.0, "max_overshoot": 1.0}
