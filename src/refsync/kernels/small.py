@@ -67,9 +67,13 @@ def _inlined(module, names):
     return [scope[name] for name in names]
 
 
-(closed_cross_up, open_cross_guess, open_state, temp_closed) = _inlined(flows, (
-    "closed_cross_up", "open_cross_guess", "open_state", "temp_closed", "_newton_bracketed",
-    "frozen_cross", "phi"))[:4]
+(closed_cross_up, open_cross_guess, open_state, temp_closed, frozen_cross) = _inlined(flows, (
+    "closed_cross_up", "open_cross_guess", "open_state", "temp_closed", "frozen_cross",
+    "_newton_bracketed", "phi"))[:5]
+# A lower bound on an open valve's crossing is lowered by this much (absolute s, and relative)
+# so that rounding in it never hides a switching (as kernels/queue.py's bounds).
+LB_ABS = 1e-9
+LB_REL = 1e-12
 
 
 @njit(cache=True)
@@ -133,6 +137,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     # flow instead of three on the presets (the transient-free crossing alone is 50 % off).
     s_open = np.full(N, -INF)  # crossing found at the previous opening, s after it
     s_slow = np.full(N, -INF)  # the transient-free crossing then, s
+    fresh = np.zeros(N, dtype=np.int8)  # open: not looked at since its opening
     rs = rng[r]
     xs = np.empty(N)          # states at the switching instant
     msum = 0.0
@@ -156,26 +161,41 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         dP = Pn - Pinf
         s_best = INF
         for q in range(N):
-            if Vr[q]:
-                kq = cs[q, CASE_K]
-                gq = cs[q, CASE_G]
-                fq = cs[q, CASE_F]
-                opening = tx[q] == -INF
-                if opening:
-                    x0 = _slow_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q])
-                    guess = s_open[q] + (x0 - s_slow[q]) if s_open[q] > -INF and x0 > -INF else -INF
-                else:
-                    # The crossing found in the previous mode is an excellent first guess.
-                    guess = tx[q] - (t_now + tc)
-                s = open_cross_guess(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, guess)
-                if s == -1.0:
-                    s = open_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, 0.0)
-                if opening and x0 > -INF and s < INF:
-                    s_open[q] = s
-                    s_slow[q] = x0
-                tx[q] = t_now + (tc + s)
+            if not Vr[q]:
+                sx[q] = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
+                if sx[q] < s_best:
+                    s_best = sx[q]
+        for q in range(N):
+            if not Vr[q]:
+                continue
+            kq = cs[q, CASE_K]
+            gq = cs[q, CASE_G]
+            fq = cs[q, CASE_F]
+            opening = fresh[q] != 0
+            fresh[q] = 0
+            x0 = -INF
+            if tx[q] == -INF:
+                x0 = _slow_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q])
+                guess = s_open[q] + (x0 - s_slow[q]) if s_open[q] > -INF and x0 > -INF else -INF
             else:
-                s = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
+                # The crossing found in the previous mode is an excellent first guess.
+                guess = tx[q] - (t_now + tc)
+            if s_best < INF and (not guess > -INF or guess >= s_best):
+                # A switching is due before the crossing is likely to come: the flow with P
+                # frozen at the end of its way that cools fastest bounds the crossing from
+                # below (comparison principle); beyond the tie tolerance it need not be found.
+                lb = frozen_cross(Tref[q], kq, min(gq * Pn, gq * Pinf) + fq, Lv[q], -1.0)
+                lb -= LB_ABS + LB_REL * lb
+                if lb > s_best + max(TIE_ATOL, TIE_RTOL * s_best):
+                    sx[q] = lb
+                    continue
+            s = open_cross_guess(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, guess)
+            if s == -1.0:
+                s = open_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, 0.0)
+            if opening and x0 > -INF and s < INF:
+                s_open[q] = s
+                s_slow[q] = x0
+            tx[q] = t_now + (tc + s)
             sx[q] = s
             if s < s_best:
                 s_best = s
@@ -266,6 +286,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             if v:
                 Lv[q] = cs[q, CASE_TL] - U if e > 0.0 else cs[q, CASE_TL]
                 tx[q] = -INF
+                fresh[q] = 1
             else:
                 Lv[q] = cs[q, CASE_TU] + U if e > 0.0 else cs[q, CASE_TU]
                 tref[q] = t_now
