@@ -4,8 +4,8 @@ All three simulate the same hybrid system exactly; the small kernel scans the N 
 every event instead of keeping heaps and lower bounds, so with the same seed it must give the
 same events: the same sequence of (trajectory, j, case, valve), and times and states equal up
 to rounding (1e-9 s, 1e-9 degrees C / bar), samples and final states included. Which kernel
-runs is read from refsync.simulation.LAST_KERNEL_STATS; KERNEL = "queue" forces the event
-queue and "dense" the dense kernel. No timing here (benchmarks/bench_plain_loop.py).
+runs is read from refsync.simulation.LAST_KERNEL_STATS; KERNEL = "small" forces the small
+kernel (where it applies, whatever N), "queue" the event queue and "dense" the dense kernel. No timing here (benchmarks/bench_plain_loop.py).
 """
 import math
 
@@ -32,7 +32,7 @@ def run(plant, t_end, init, kernel, monkeypatch, eps=0.0, n=2, seed=11, threads=
     monkeypatch.setattr(S, "KERNEL", kernel)
     res = S.simulate(plant, t_end, init, noise=NoiseSpec(epsilon=eps), n=n, seed=seed,
                      threads=threads, progress=kw.pop("progress", False), **kw)
-    want = {"auto": "small", "queue": "queue", "dense": "dense"}[kernel]
+    want = {"auto": "small", "small": "small", "queue": "queue", "dense": "dense"}[kernel]
     assert S.LAST_KERNEL_STATS["kernel"] == want
     return res
 
@@ -51,8 +51,9 @@ def assert_same_events(a, b):
 
 
 def three_kernels(plant, t_end, init, monkeypatch, **kw):
-    """Run small, queue and dense with the same arguments; check they agree; return small."""
-    small = run(plant, t_end, init, "auto", monkeypatch, **kw)
+    """Run small (forced: N may exceed SMALL_MAX_CASES), queue and dense with the same
+    arguments; check they agree; return the small kernel's run."""
+    small = run(plant, t_end, init, "small", monkeypatch, **kw)
     for other in ("queue", "dense"):
         assert_same_events(small, run(plant, t_end, init, other, monkeypatch, **kw))
     return small
@@ -196,6 +197,9 @@ def test_dispatch(monkeypatch):
     assert kernel_of(store, [spread_start(store)]) == "queue"
     monkeypatch.setattr(S, "KERNEL", "queue")
     assert kernel_of(paper, init) == "queue"
+    monkeypatch.setattr(S, "KERNEL", "small")  # forced: any N, still no rack
+    assert kernel_of(big, [spread_start(big)]) == "small"
+    assert kernel_of(store, [spread_start(store)]) == "queue"
 
 
 def _packed(plant, init, t_end, cap):

@@ -33,11 +33,12 @@ BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~
 # every case: the clock does not matter, and every clock then gives bit-identical events);
 # the dense kernel (kernels/ensemble.py) otherwise; of the event-queue runs, those with at
 # most SMALL_MAX_CASES cases, no rack and no remedy (distance clock or eps = 0) take the
-# small-N scan (kernels/small.py). "dense" forces the dense kernel, "queue" the event queue
-# where it applies (tests compare them). Both remedies (dither, lockout) run on the dense
-# and event-queue kernels.
+# small-N scan (kernels/small.py; faster than the event queue up to N = 6, as fast at 7,
+# docs/performance.md). "dense" forces the dense kernel, "queue" the event queue where it
+# applies, "small" the small-N scan where it applies whatever N (tests compare them). Both
+# remedies (dither, lockout) run on the dense and event-queue kernels.
 KERNEL = "auto"
-SMALL_MAX_CASES = 8
+SMALL_MAX_CASES = 6
 
 
 LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its counters
@@ -47,7 +48,7 @@ def _use_small_kernel(method: int, clock: int, eps, n_cases: int, has_rack: bool
                       remedy: Remedy | None = None) -> bool:
     if KERNEL not in ("auto", "small") or has_rack or remedy is not None:
         return False
-    return (method == K.METHOD_EXACT and n_cases <= SMALL_MAX_CASES
+    return (method == K.METHOD_EXACT and (n_cases <= SMALL_MAX_CASES or KERNEL == "small")
             and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0)))
 
 
