@@ -15,6 +15,9 @@ kernel and wrap its output arrays in result objects. Modules:
     The dense simulation kernel (exact and sampled methods, switching noise, every clock).
 ``queue``, ``heap``
     The event-queue simulation kernel (cost per event independent of N) and its binary heaps.
+``small``
+    The small-N simulation kernel (a scan over the cases at every event; N <= 6, distance
+    clock, no rack, no remedy), the fastest at N = 2.
 ``rng``
     xoshiro256** streams, one uint64[4] state per trajectory.
 ``hazard``
