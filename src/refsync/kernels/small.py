@@ -21,8 +21,14 @@ loop"). Per switching event:
   end of the call).
 * **Open valves** are advanced to every event (their flow depends on P) and their crossing
   is found again in every mode (:func:`refsync.kernels.flows.open_cross_guess`, started from
-  the crossing found in the previous mode; :func:`refsync.kernels.flows.open_cross` where
-  the frozen-pressure bracket is not finite).
+  the crossing found in the previous mode, or at an opening from the previous opening's;
+  :func:`refsync.kernels.flows.open_cross` where the frozen-pressure bracket is not finite),
+  unless a closed valve's switching is due before the crossing of the flow with P frozen at
+  the end of its way that cools fastest (a lower bound: comparison principle), beyond the tie
+  tolerance.
+* The flow helpers called per event are numba ``inline="always"`` copies of
+  :mod:`refsync.kernels.flows`' own functions (:func:`_inlined`): the same source and
+  arithmetic, without a call per evaluation.
 * The next switching is the least of the N times; the cases within the tie tolerance
   (``TIE_RTOL`` relative, at least ``TIE_ATOL`` s) switch at that instant, one jump each, in
   case order, each followed by its one draw (:func:`refsync.kernels.ensemble._new_level`).
