@@ -5,7 +5,8 @@ every event instead of keeping heaps and lower bounds, so with the same seed it 
 same events: the same sequence of (trajectory, j, case, valve), and times and states equal up
 to rounding (1e-9 s, 1e-9 degrees C / bar), samples and final states included. Which kernel
 runs is read from refsync.simulation.LAST_KERNEL_STATS; KERNEL = "small" forces the small
-kernel (where it applies, whatever N), "queue" the event queue and "dense" the dense kernel. No timing here (benchmarks/bench_plain_loop.py).
+kernel (where it applies, whatever N), "queue" the event queue and "dense" the dense kernel.
+No timing here (benchmarks/bench_plain_loop.py).
 """
 import math
 
