@@ -20,6 +20,7 @@ from refsync.benchmarking import spread_start
 from refsync.kernels import ensemble as K
 from refsync.kernels import layout as LY
 from refsync.kernels import small as SM
+from refsync.summaries import empty_fold
 from refsync.kernels.rng import seed_states
 from refsync.model.config import plant_from_dict
 from refsync.model.remedies import Remedy
@@ -216,7 +217,9 @@ def _packed(plant, init, t_end, cap):
     noise = np.zeros((1, LY.NOISE_ROWS, N))
     rng = seed_states(0, 1)
     times = np.array([0.0, t_end, 0.0, 0.0])
-    options = np.array([K.METHOD_EXACT, K.CLOCK_DISTANCE, 1, 1], dtype=np.int64)
+    options = np.zeros(LY.OPT_COLS, dtype=np.int64)
+    options[[LY.OPT_METHOD, LY.OPT_CLOCK, LY.OPT_RECORD_EVENTS, LY.OPT_RECORD_STATES]] = \
+        K.METHOD_EXACT, K.CLOCK_DISTANCE, 1, 1
     return (t_end, times, options, cases, stages, control, x, valve, clock, counts, noise, rng,
             np.zeros((1, cap, 2 + N)), np.zeros((1, cap, LY.EVI_COLS), dtype=np.int64),
             np.zeros(1, dtype=np.int64), np.zeros((1, 0, N + 1)), np.zeros((1, 0, N), np.int8),
@@ -233,14 +236,14 @@ def test_zeno_and_full_buffer_status():
     args[3][:, LY.CASE_TL] = args[3][:, LY.CASE_TU]
     dense_args = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
     args = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
-    SM.run_ensemble_small(*args)
+    SM.run_ensemble_small(*args, empty_fold(plant.n_cases))
     K.run_ensemble(*dense_args)
     counts, ev_count = args[9], args[14]
     assert counts[0, LY.CNT_STATUS] == K.ZENO == dense_args[9][0, LY.CNT_STATUS]
     assert counts[0, LY.CNT_J] == dense_args[9][0, LY.CNT_J] > 0
     assert args[8][0, LY.CLK_T] == 0.0
     args = _packed(plant, [0.0, 2.5, 0.068], 1e5, 15)
-    SM.run_ensemble_small(*args)
+    SM.run_ensemble_small(*args, empty_fold(plant.n_cases))
     counts, ev_count, cap = args[9], args[14], args[12].shape[1]
     assert counts[0, LY.CNT_STATUS] == K.BUFFER_FULL
     assert cap - plant.n_cases < ev_count[0] <= cap

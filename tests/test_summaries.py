@@ -2,9 +2,9 @@
 
 Each run is simulated three times with the same seed: once recording the event table (the
 measures of refsync.analysis.sync computed from it), once with ``summaries=SummarySpec(...)``
-(on the event-queue kernel: each event folded in the kernel's event loop, nothing recorded),
-and once more with the queue kernel recording into its buffers and the buffers folded after
-each call (``simulation.FUSED_SUMMARIES = False``, the dense kernel's path). Exact quantities
+(on the small-N or event-queue kernel: each event folded in the kernel's event loop, nothing
+recorded), and once more with the same kernel recording into its buffers and the buffers
+folded after each call (``simulation.FUSED_SUMMARIES = False``, the dense kernel's path). Exact quantities
 must agree to 1e-12 (relative or absolute; only the order of floating-point sums differs),
 and the two streamed paths agree with each other exactly."""
 from __future__ import annotations
@@ -80,7 +80,7 @@ def _both(plant, t_end, init, *, eps, burn_in, levels, n=4, valves=None, seed=5,
         # A kernel call that stops (t_stop, a full buffer) stores every lazy state at its end:
         # the resumed trajectory is the same to rounding (1e-11 degrees C here), not bitwise.
         np.testing.assert_allclose(table.final, streamed.final, rtol=1e-9, atol=1e-9)
-    if kernel == "queue":  # the same kernel recording into its buffers, folded after each call
+    if kernel in ("queue", "small"):  # the same kernel recording into buffers folded after each call
         SIM.FUSED_SUMMARIES = False
         try:
             buffered = simulate(plant, t_end, init, summaries=spec, progress=False, **kw)
@@ -176,18 +176,20 @@ def test_rack_plant(burn_in):
     _check(table, sm, 2e4, burn_in, MidLevels(1.0, 0.8))
 
 
+@pytest.mark.parametrize("kernel", ["small", "queue"])
 @pytest.mark.parametrize("progress", [False, True])
-def test_fused_run_buffer_flushed_between_kernel_calls(monkeypatch, progress):
+def test_fused_run_buffer_flushed_between_kernel_calls(monkeypatch, progress, kernel):
     """A dwell-run buffer of N + 2 runs (RUNS_PER_CALL = 1): the fused kernel stops whenever
     it fills, the driver moves the runs out and the kernel resumes (with progress=True the
     horizon is cut into 100 kernel calls as well). Same numbers as the table."""
     monkeypatch.setattr(SM, "RUNS_PER_CALL", 1)
+    monkeypatch.setattr(SIM, "KERNEL", kernel)
     plant = refsync.preset("paper")
     orbit, levels, _ = reference_context(plant, "peak")
     init, _ = default_start(plant, orbit)
     table, sm = _both(plant, 6e4, init, eps=0.15, burn_in=1.5e3, levels=levels,
                       progress=progress, exact=False)
-    assert SIM.LAST_KERNEL_STATS["kernel"] == "queue"
+    assert SIM.LAST_KERNEL_STATS["kernel"] == kernel
     # every trajectory completed many more runs than its buffer holds: it was flushed
     per_trajectory = np.bincount(sm.runs["trajectory"], minlength=4)
     assert per_trajectory.min() > 10 * (plant.n_cases + 2)
@@ -207,13 +209,15 @@ def test_fused_rack_plant_small_run_buffer(monkeypatch):
     _check(table, sm, 2e4, 1e3, MidLevels(1.0, 0.8), exact=False)
 
 
-def test_fused_without_states_queue_kernel():
-    """Without states on the queue kernel (distance clock) the event time stands in for P, as
-    the table path, folded in the kernel."""
+@pytest.mark.parametrize("kernel", ["small", "queue"])
+def test_fused_without_states(monkeypatch, kernel):
+    """Without states on the small-N and queue kernels (distance clock) the event time stands
+    in for P, as the table path, folded in the kernel."""
+    monkeypatch.setattr(SIM, "KERNEL", kernel)
     plant = refsync.preset("paper")
     init = S.spread_start(plant)
     table, sm = _both(plant, 2e4, init, eps=0.1, burn_in=3e3, levels=None, states=False, n=2)
-    assert SIM.LAST_KERNEL_STATS["kernel"] == "queue"
+    assert SIM.LAST_KERNEL_STATS["kernel"] == kernel
     assert _check(table, sm, 2e4, 3e3, None, states=False) > 20
 
 

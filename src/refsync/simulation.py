@@ -273,7 +273,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     use_small = use_queue and _use_small_kernel(method, clock, eps, N, has_rack, remedy)
     # The queue kernel folds the events itself: no event buffers (record_states then says
     # whether P or the event time is folded).
-    fused = summaries is not None and use_queue and not use_small and FUSED_SUMMARIES
+    fused = summaries is not None and use_queue and FUSED_SUMMARIES
     if fused:
         record_events = False
     options = np.zeros(LY.OPT_COLS, dtype=np.int64)
@@ -332,7 +332,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
             if use_small:
                 SK.run_ensemble_small(t_stop, times, options, cases, stage_table, control, x,
                                       valve, clock_state, counts, noise_state, rng, ev_real,
-                                      ev_int, ev_count, sm_x, sm_v, sm_count)
+                                      ev_int, ev_count, sm_x, sm_v, sm_count, fold)
             elif use_queue:
                 Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
                                      k_group, k_values, x, valve, clock_state, counts,

@@ -53,8 +53,9 @@ from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER
 from .flows import open_cross
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STATUS, NOISE_LEV,
-                     OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END,
-                     STAGE_ALPHA, STAGE_BETA)
+                     OPT_FOLD, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0,
+                     RUN_T_END, STAGE_ALPHA, STAGE_BETA)
+from .summaries import fold_event, fold_room
 
 INF = math.inf
 
@@ -111,14 +112,18 @@ def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L):
 # division by zero would be a bug either way; the results are the same).
 @njit(cache=True, error_model="numpy")
 def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
-                  counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
+                  counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold):
     """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is
-    not read: no rack, no remedy)."""
+    not read: no rack, no remedy). ``fold``: the streaming summaries' accumulators
+    (:mod:`refsync.kernels.summaries`), into which each event is folded instead of recorded
+    when ``options[OPT_FOLD]`` is set (P at the event, or its time without states), as in the
+    event-queue kernel."""
     t0 = times[RUN_T0]
     t_end = times[RUN_T_END]
     sample_dt = times[RUN_SAMPLE_DT]
     record_events = options[OPT_RECORD_EVENTS] != 0
     record_states = options[OPT_RECORD_STATES] != 0
+    fold_events = options[OPT_FOLD] != 0
     alpha = stages[0, STAGE_ALPHA]
     beta = stages[0, STAGE_BETA]
     N = valve.shape[1]
@@ -160,7 +165,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
 
     zero_steps = 0
     while t_now < t_stop:
-        if record_events and ev_count[r] + N > ev_cap:
+        if (record_events and ev_count[r] + N > ev_cap) or (fold_events and fold_room(r, fold) < N):
             counts[r, CNT_STATUS] = BUFFER_FULL
             break
         Pinf = (beta + msum) / alpha
@@ -301,6 +306,8 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             if record_events:
                 record_event(r, t_now, counts[r, CNT_J], q, v, 0, xs, Pn, record_states,
                              ev_real, ev_int, ev_count)
+            elif fold_events:
+                fold_event(r, t_now, q, v, Pn if record_states else t_now, fold)
         if msum < 0.0:  # rounding of the running sum when all valves close
             msum = 0.0
 
@@ -318,7 +325,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
 
 @njit(cache=True, parallel=True)
 def run_ensemble_small(t_stop, times, options, cs, stages, control, x, valve, clock_state,
-                       counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
+                       counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold):
     """Advance every running trajectory to t_stop with :func:`run_one_small`."""
     n = x.shape[0]
     for r in prange(n):
@@ -329,4 +336,4 @@ def run_ensemble_small(t_stop, times, options, cs, stages, control, x, valve, cl
         # compiled a second time for it (benchmarks/cold_start.py --profile).
         run_one_small(np.int64(r), t_stop, times, options, cs, stages, control, x, valve,
                       clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                      sm_count)
+                      sm_count, fold)
