@@ -37,7 +37,8 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      NOISE_LEV, NOISE_WAIT, OPT_CLOCK, OPT_METHOD, REM_DITHER, REM_LOCKOUT,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RACK_CASE, RUN_DT, RUN_SAMPLE_DT,
                      RUN_T0, RUN_T_END, STAGE_ALPHA, STAGE_BETA)
-from .hazard import HZ_COLS, clock_candidate, hazard_cum
+from .hazard import (HZ_COLS, HZ_S_OUT, clock_window, hazard_cum, hazard_represent,
+                     speed_rates)
 from .rack import m_cross, m_pressure, m_temp, mode_coeffs, rack_next
 from .rng import exponential, uniform01
 
@@ -186,6 +187,10 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     hz = np.empty((N, HZ_COLS))  # per case: Lambda on its window (kernels/hazard.py)
     win_in = np.empty(N)
     win_out = np.empty(N)
+    win_forced = np.zeros(N, dtype=np.bool_)
+    win_thr = np.empty(N)
+    pend = np.empty(N, dtype=np.int64)  # cases whose window opens in the mode
+    r0 = np.empty(N)  # arclength: each case's dT/ds at the mode's start (hazard.speed_rates)
     ev_cap = ev_real.shape[1]
     per_instant = N + 1 if has_rack else N
     zero_steps = 0
@@ -203,12 +208,26 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         s_min = INF
         s_brk = INF  # earliest re-entry into a neighbourhood (a stop without switching)
         t_now = clock_state[r, CLK_T]
+        s_rack = INF
+        rack_dir = 0
+        if has_rack:
+            s_rack, rack_dir = rack_next(st, K, clock_state[r, CLK_TIMER], A, B, alpha, p_on,
+                                         p_off, min_step)
+        # Time and arclength clocks: each case's window first (level crossings only), and
+        # an upper bound on the step: the earliest forced end, known candidate, stage change
+        # or stop. A case's hazard is then represented (kernels/hazard.py) in the order of
+        # the windows' entries, only while its window opens before the bound, and only as
+        # far as it is needed: up to its switching, or just past the bound; each switching
+        # found lowers the bound.
+        n_pend = 0
+        s_bound = min(s_rack, t_stop - t_now)
         for q in range(N):
             direction = -1.0 if Vr[q] else 1.0
             thr = cs[q, CASE_TL] if Vr[q] else cs[q, CASE_TU]
             if dither:
                 thr += band[q]
             eq = cs[q, CASE_EPS]
+            win_in[q] = INF
             if lockout and wait[q] != 0.0:
                 # Waiting after its cut-in: it opens when free, or at T_u + max_overshoot.
                 s_free = lock_free_time(q, clock_state[r], counts[r], rem_level) - t_now
@@ -216,24 +235,51 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                                      cs[q, CASE_TU] + control[CTRL_REM_OVER], 1.0, 0.0)
                 forced[q] = s_over <= s_free
                 cand[q] = max(0.0, min(s_free, s_over))
-                win_in[q] = INF
             elif eq == 0.0 or clock == CLOCK_DISTANCE:
                 L = thr + direction * lev[q] if eq > 0.0 else thr
                 cand[q] = _case_cross(cs, q, Tr[q], Vr[q], A, B, alpha, L, direction, 0.0)
-                win_in[q] = INF
             else:
-                cand[q], win_in[q], win_out[q], s_re = clock_candidate(
-                    hz[q], q, lam[q], lev[q], clock, Tr, Vr, cs, thr, direction, eq, A, B,
-                    alpha, s_min)
-                if s_re < s_brk:
-                    s_brk = s_re
+                cand[q] = INF
+                w_in, w_out, w_forced = clock_window(q, Tr, Vr, cs, thr, direction, eq, A, B,
+                                                     alpha)
+                if w_in < INF:
+                    win_in[q] = w_in
+                    win_out[q] = w_out
+                    win_forced[q] = w_forced
+                    win_thr[q] = thr
+                    pend[n_pend] = q
+                    n_pend += 1
+                    if w_forced and w_out < s_bound:
+                        s_bound = w_out
             if cand[q] < s_min:
                 s_min = cand[q]
-        s_rack = INF
-        rack_dir = 0
-        if has_rack:
-            s_rack, rack_dir = rack_next(st, K, clock_state[r, CLK_TIMER], A, B, alpha, p_on,
-                                         p_off, min_step)
+        if n_pend > 0:
+            s_bound = min(s_bound, s_min)
+            if clock == CLOCK_ARCLENGTH:
+                speed_rates(r0, Tr, Vr, cs, A, B, alpha)
+            while n_pend > 0:
+                p_best = 0
+                for p in range(1, n_pend):
+                    if win_in[pend[p]] < win_in[pend[p_best]]:
+                        p_best = p
+                q = pend[p_best]
+                if win_in[q] > s_bound + 2.0 * max(1e-12, 1e-13 * s_bound):
+                    break  # this window and the later ones open after the step ends
+                n_pend -= 1
+                pend[p_best] = pend[n_pend]
+                direction = -1.0 if Vr[q] else 1.0
+                cand[q], s_stop = hazard_represent(
+                    hz[q], q, clock, Tr, Vr, cs, r0, win_thr[q], direction, cs[q, CASE_EPS],
+                    A, B, alpha, win_in[q], win_out[q], win_forced[q], lev[q] - lam[q],
+                    s_bound)
+                win_out[q] = hz[q, HZ_S_OUT]
+                if cand[q] < s_min:
+                    s_min = cand[q]
+                if s_stop < s_brk:
+                    s_brk = s_stop
+                s_bound = min(s_bound, cand[q], s_stop)
+            for p in range(n_pend):
+                win_in[pend[p]] = INF  # not represented: its window opens after the step
         s_event = min(s_min, s_rack)
         step = s_event
         switching = True

@@ -56,6 +56,7 @@ INF = math.inf
 CLOCK_ARCLENGTH, CLOCK_TIME = 1, 2
 TAIL_TOL = 2e-14
 MAX_PIECES = 8
+POLE_REACH = 20.0
 NCH = 16  # the largest number of Chebyshev points per piece
 # Row layout of one case's hazard workspace (float64 [HZ_COLS]).
 HZ_KIND, HZ_S_IN, HZ_S_OUT, HZ_FORCED, HZ_NP, HZ_G0, HZ_C, HZ_RATE, HZ_CUT = range(9)
@@ -68,9 +69,7 @@ PIECE_COLS = PIECE_COEF + NCH + 1
 SCR_VALS = HZ_HEAD + MAX_PIECES * PIECE_COLS
 SCR_A = SCR_VALS + NCH
 SCR_INT = SCR_A + NCH + 2
-SCR_STA = SCR_INT + NCH + 1
-SCR_STB = SCR_STA + MAX_PIECES + 1
-HZ_COLS = SCR_STB + MAX_PIECES + 1
+HZ_COLS = SCR_INT + NCH + 1
 KIND_NONE, KIND_CLOSED_TIME, KIND_CHEB = 0, 1, 2
 
 
@@ -81,8 +80,19 @@ def _node_table(n):
     return np.cos(theta), 2.0 * np.sin(0.5 * theta) ** 2
 
 
+def _cosine_matrix(n):
+    """M[k, j] = (2 - [k = 0]) / n T_k(x_j): the Chebyshev coefficients of the interpolant at
+    the n points of the first kind are M @ values."""
+    theta = np.pi * (np.arange(n) + 0.5) / n
+    m = np.cos(np.outer(np.arange(n), theta)) * (2.0 / n)
+    m[0] *= 0.5
+    return m
+
+
 NODES8, OMX8 = _node_table(8)
 NODES16, OMX16 = _node_table(NCH)
+CHEB8 = _cosine_matrix(8)
+CHEB16 = _cosine_matrix(NCH)
 
 
 @njit(cache=True)
@@ -104,16 +114,46 @@ def _case_cross(cs, q, T0, valve, A, B, alpha, L, direction, s_lo):
 
 
 @njit(cache=True)
-def clock_speed(s, Tr, Vr, cs, A, B, alpha):
-    """|dx/dt| at relative time s (arc length per second in (T_1, ..., T_N, P) space)."""
-    P = m_pressure(A, B, alpha, s)
+def speed_rates(r0, Tr, Vr, cs, A, B, alpha):
+    """r0[q] = dT_q/ds at the start of the mode (degrees C / s): the coefficients from which
+    :func:`clock_speed` evaluates the speed anywhere in the mode (O(N), once per mode)."""
+    P0 = m_pressure(A, B, alpha, 0.0)
+    for q in range(Tr.shape[0]):
+        r0[q] = _case_rate(cs, q, Tr[q], Vr[q], P0)
+
+
+@njit(cache=True)
+def clock_speed(s, r0, Vr, cs, A, B, alpha):
+    """|dx/dt| at relative time s (arc length per second in (T_1, ..., T_N, P) space), from
+    the rates r0 at the mode's start (:func:`speed_rates`).
+
+    The derivatives themselves are closed forms of the mode: dP/ds = -alpha B e^{-alpha s}
+    (A if alpha = 0); a closed valve's dT/ds = r0 e^{-a s}; an open valve's
+    dT/ds = r0 e^{-k s} + g int_0^s e^{-k (s - r)} P'(r) dr = r0 e^{-k s} - g alpha B psi(k,
+    alpha, s) (+ g A phi(k, s) if alpha = 0), since (dT/ds)' = -k dT/ds + g P'. One or two
+    transcendental calls per coordinate (a temperature and then -k T + g P + f would take up
+    to four, and cancel)."""
     if alpha == 0.0:
         acc = A * A
+        Ea = 1.0
+        aB = 0.0
     else:
-        acc = (-alpha * (P - A)) ** 2
-    for q in range(Tr.shape[0]):
-        Tq = _case_temp(cs, q, Tr[q], Vr[q], A, B, alpha, s)
-        acc += _case_rate(cs, q, Tq, Vr[q], P) ** 2
+        Ea = math.exp(-alpha * s)
+        aB = alpha * B
+        acc = (aB * Ea) ** 2
+    for q in range(Vr.shape[0]):
+        if Vr[q]:
+            k = cs[q, CASE_K]
+            Ek = math.exp(-k * s)
+            if alpha == 0.0:
+                d = r0[q] * Ek + cs[q, CASE_G] * A * phi(k, s)
+            elif k >= alpha:
+                d = r0[q] * Ek - cs[q, CASE_G] * aB * Ea * phi(k - alpha, s)
+            else:
+                d = r0[q] * Ek - cs[q, CASE_G] * aB * Ek * phi(alpha - k, s)
+        else:
+            d = r0[q] * math.exp(-cs[q, CASE_A] * s)
+        acc += d * d
     return math.sqrt(acc)
 
 
@@ -146,7 +186,7 @@ def clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
 
 
 @njit(cache=True)
-def intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+def intensity(i, s, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha):
     """w(s) = h(u_i(x(s))) times d(clock)/ds for case i at relative time s (1/s)."""
     Ti = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s)
     u = direction * (Ti - thr)
@@ -157,12 +197,13 @@ def intensity(i, s, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
         return INF
     w = 1.0 / gap
     if clock == CLOCK_ARCLENGTH:
-        w *= clock_speed(s, Tr, Vr, cs, A, B, alpha)
+        w *= clock_speed(s, r0, Vr, cs, A, B, alpha)
     return w
 
 
 @njit(cache=True)
-def _smooth_factor(i, sigma, s_f, P_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+def _smooth_factor(i, sigma, s_f, P_f, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B,
+                   alpha):
     """H = w (s_f - s) at s = s_f - sigma on a piece ending at the pole s_f.
 
     The gap is the flow's displacement from the forced state (T_f = thr + direction eps,
@@ -186,28 +227,28 @@ def _smooth_factor(i, sigma, s_f, P_f, clock, Tr, Vr, cs, thr, direction, eps, A
     gap = -direction * dT
     c = 1.0
     if clock == CLOCK_ARCLENGTH:
-        c = clock_speed(s_f - sigma, Tr, Vr, cs, A, B, alpha)
+        c = clock_speed(s_f - sigma, r0, Vr, cs, A, B, alpha)
     if not gap > 0.0:
         return INF
     return c * sigma / gap
 
 
 @njit(cache=True)
-def _pole_residue(i, s_f, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+def _pole_residue(i, s_f, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha):
     """c(s_f) / u'(s_f): the limit of w (s_f - s) at the forced point (inf if u' = 0)."""
     T_f = thr + direction * eps
     P_f = m_pressure(A, B, alpha, s_f)
     du = direction * _case_rate(cs, i, T_f, Vr[i], P_f)
     c = 1.0
     if clock == CLOCK_ARCLENGTH:
-        c = clock_speed(s_f, Tr, Vr, cs, A, B, alpha)
+        c = clock_speed(s_f, r0, Vr, cs, A, B, alpha)
     if not du > 0.0:
         return INF
     return c / du
 
 
 @njit(cache=True)
-def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B,
          alpha):
     """Interpolate the piece's smooth function at n Chebyshev points: w itself, or on the
     piece ending at the pole H = w (s_b - s) = p(t), t in [-1, 1]. Stores in
@@ -221,33 +262,27 @@ def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, thr, direction, eps
     c = 0.5 * (s_a + s_b)
     h = 0.5 * (s_b - s_a)
     o = base + PIECE_COEF
-    for k in range(n):
-        row[o + k] = 0.0
     scale = 0.0
     nodes = NODES8 if n == 8 else NODES16
     omx = OMX8 if n == 8 else OMX16
+    mat = CHEB8 if n == 8 else CHEB16
     for j in range(n):
-        x = nodes[j]
         if sing:
-            v = _smooth_factor(i, h * omx[j], s_b, P_f, clock, Tr, Vr, cs, thr, direction, eps,
-                               A, B, alpha)
+            v = _smooth_factor(i, h * omx[j], s_b, P_f, clock, Tr, Vr, cs, r0, thr, direction,
+                               eps, A, B, alpha)
         else:
-            v = intensity(i, c + h * x, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+            v = intensity(i, c + h * nodes[j], clock, Tr, Vr, cs, r0, thr, direction, eps, A,
+                          B, alpha)
         if not (abs(v) < INF):
             return INF, 0.0, 0.0
         scale = max(scale, abs(v))
-        # a_k += v T_k(x_j), T_k by the three-term recurrence.
-        t0 = 1.0
-        t1 = x
-        row[o] += v
-        row[o + 1] += v * x
-        for k in range(2, n):
-            t2 = 2.0 * x * t1 - t0
-            row[o + k] += v * t2
-            t0 = t1
-            t1 = t2
+        row[SCR_VALS + j] = v
+    # a_k = sum_j mat[k, j] v_j: the discrete cosine transform as a fixed matrix product.
     for k in range(n):
-        row[o + k] *= (1.0 if k == 0 else 2.0) / n
+        acc = 0.0
+        for j in range(n):
+            acc += mat[k, j] * row[SCR_VALS + j]
+        row[o + k] = acc
     tail = abs(row[o + n - 1]) + abs(row[o + n - 2])
     p1 = 0.0
     if sing:
@@ -342,27 +377,90 @@ def _piece_rate(row, base, s):
 
 
 @njit(cache=True)
-def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """Find case i's window in the mode and represent Lambda on it in ``row`` (float64
-    [HZ_COLS]). Returns (s_in, s_out, forced); s_in = inf if the window is empty. An
-    unbounded window (the flow settles inside the neighbourhood) is cut at a finite s_out
-    and reported as not forced: the kernel then stops there and starts over."""
-    s_in, s_out, forced = clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
-    return hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha, s_in,
-                       s_out, forced)
+def _solve_piece(row, base, rem, need):
+    """The s in piece ``base`` at which its integral reaches rem (> 0; the piece's total is at
+    least rem): safeguarded Newton on the piece's explicit Lambda (bisection when a step leaves
+    the bracket), from the log term alone (singular piece) or the piece's left end."""
+    s_a = row[base + PIECE_SA]
+    s_b = row[base + PIECE_SB]
+    lo = s_a
+    hi = s_b
+    F_lo = -rem
+    x = s_a
+    if row[base + PIECE_SING] != 0.0 and row[base + PIECE_HF] > 0.0:
+        xg = s_b - (s_b - s_a) * math.exp(-rem / row[base + PIECE_HF])
+        if lo < xg < hi:
+            x = xg
+    for _ in range(100):
+        F_x = _piece_value(row, base, x) - rem if x > lo else F_lo
+        if abs(F_x) <= 1e-14 * (1.0 + need):
+            return x
+        if F_x < 0.0:
+            lo = x
+        else:
+            hi = x
+        if hi - lo <= 4e-16 * abs(hi):
+            return hi
+        w = _piece_rate(row, base, x)
+        xn = x - F_x / w if (w > 0.0 and w < INF) else 0.5 * (lo + hi)
+        if not (lo < xn < hi):
+            xn = 0.5 * (lo + hi)
+        x = xn
+    return hi
 
 
 @njit(cache=True)
-def hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha, s_in, s_out,
-                forced):
-    """:func:`hazard_build` for the window (s_in, s_out, forced) found already."""
+def _rates_for(clock, Tr, Vr, cs, A, B, alpha):
+    """The speed coefficients for the entry points that are not handed them (an allocation:
+    not for the kernels' inner loops; the time clock needs none and gets Tr as a stand-in)."""
+    if clock != CLOCK_ARCLENGTH:
+        return Tr
+    r0 = np.empty(Tr.shape[0])
+    speed_rates(r0, Tr, Vr, cs, A, B, alpha)
+    return r0
+
+
+@njit(cache=True)
+def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """Find case i's window in the mode and represent Lambda on the whole of it in ``row``
+    (float64 [HZ_COLS]). Returns (s_in, s_end, forced): the window's start, the end of the
+    representation (the window's end, or the end of its last piece if they ran out, or the
+    cut of an unbounded window at a finite end) and whether it ends at the pole; s_in = inf
+    if the window is empty."""
+    s_in, s_out, forced = clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+    r0 = _rates_for(clock, Tr, Vr, cs, A, B, alpha)
+    hazard_represent(row, i, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha, s_in,
+                     s_out, forced, INF, INF)
+    return s_in, row[HZ_S_OUT], row[HZ_FORCED] != 0.0
+
+
+@njit(cache=True)
+def hazard_represent(row, i, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha, s_in,
+                     s_out, forced, need, s_cap):
+    """Represent Lambda on case i's window (s_in, s_out, forced) from s_in on, piece by piece
+    from left to right, only as far as it is needed: until it reaches ``need`` (> 0; the
+    switching), or the end of the window, or just past ``s_cap`` (a relative time the step
+    cannot pass: an earlier switching or stop already known). Returns (s_switch, s_stop):
+    the switching time (inf if not in the represented part) and a relative time at which the
+    kernel must stop without switching (inf if none): the re-entry into the neighbourhood
+    after a window that ends without switching, the cut of an unbounded window, or the end
+    of the last piece when MAX_PIECES ran out. ``row`` then holds Lambda on
+    [s_in, row[HZ_S_OUT]] for :func:`hazard_cum`; r0: :func:`speed_rates` (arclength).
+
+    Pieces: the first one is as long as twice the switching time guessed from the pole's
+    residue (the whole window without a need); each next one twice the last; a piece whose
+    end comes closer to the pole than its own length runs to the pole (the pole split off).
+    A piece whose smooth factor fails the tail test with 8 and then 16 points is halved and
+    fitted again (accepted as it is only below 1e-6 of the represented span or 1e-12 s: then
+    its share of Lambda, hence its error, is negligible)."""
     row[HZ_KIND] = KIND_NONE
     row[HZ_S_IN] = s_in
     row[HZ_S_OUT] = s_out
     row[HZ_FORCED] = 1.0 if forced else 0.0
     row[HZ_CUT] = 0.0
+    row[HZ_NP] = 0
     if s_in == INF:
-        return s_in, s_out, forced
+        return INF, INF
     if clock == CLOCK_TIME and not Vr[i] and s_out < INF:
         a = cs[i, CASE_A]
         Cc = cs[i, CASE_B] / a - thr - eps
@@ -375,8 +473,16 @@ def hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha, s_i
             row[HZ_G0] = g0
             row[HZ_C] = Cc
             row[HZ_RATE] = a
-            return s_in, s_out, forced
+            if need == INF:
+                return INF, INF
+            if need <= 0.0:
+                return s_in, INF
+            return hazard_solve(row, need), INF
+    row[HZ_KIND] = KIND_CHEB
+    stop_at_end = False  # the end of the window is a stop without switching
     if s_out == INF:
+        # The flow settles inside the neighbourhood: cut the window at a finite end and stop
+        # there (the next step starts over).
         rmin = alpha if alpha > 0.0 else 1.0
         kq = cs[i, CASE_K] if Vr[i] else cs[i, CASE_A]
         if kq > 0.0:
@@ -386,44 +492,60 @@ def hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha, s_i
         row[HZ_S_OUT] = s_out
         row[HZ_FORCED] = 0.0
         row[HZ_CUT] = 1.0
+        stop_at_end = True
+    if need <= 0.0:
+        row[HZ_S_OUT] = s_in
+        row[HZ_FORCED] = 0.0
+        return s_in, INF
     if not s_out > s_in:
-        row[HZ_KIND] = KIND_CHEB
-        row[HZ_NP] = 0
-        return s_in, s_out, forced
+        return (s_out if forced else INF), INF
     # A forced end is a simple pole of w unless the forced level is only touched (u' = 0).
-    split_pole = forced and _pole_residue(i, s_out, clock, Tr, Vr, cs, thr, direction, eps,
-                                          A, B, alpha) < INF
-    # Pieces from left to right: a stack of pending intervals, processed leftmost first.
-    st_a = row[SCR_STA:SCR_STA + MAX_PIECES + 1]
-    st_b = row[SCR_STB:SCR_STB + MAX_PIECES + 1]
-    nst = 1
-    st_a[0] = s_in
-    st_b[0] = s_out
+    H_f = INF
+    if forced:
+        H_f = _pole_residue(i, s_out, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha)
+    split_pole = H_f < INF
+    e = s_out
+    if s_cap < INF:
+        e = min(s_out, s_cap + 2.0 * max(1e-12, 1e-13 * s_cap))
+    if e < s_out:
+        stop_at_end = False  # the step ends before the window does
+    L = e - s_in
+    if split_pole and need < INF and H_f > 0.0:
+        # Lambda ~ H_f log((s_f - s_in) / (s_f - s)) if H were constant on the window.
+        guess = (s_out - s_in) * (-math.expm1(-need / H_f))
+        if 2.0 * guess < L:
+            L = 2.0 * guess
+    min_len = 1e-6 * (e - s_in)
+    # A piece ending closer to the pole than POLE_REACH times its length runs to the pole:
+    # interpolating w itself there would need pieces graded towards the pole (8 points need
+    # the pole some 20 lengths away). Once such a long piece fails, only a piece that comes
+    # within its own length of the pole does.
+    reach = POLE_REACH
+    blocked = False  # the piece from sa to the pole failed: only shorter ones from sa
     npc = 0
     cum = 0.0
-    while nst > 0:
-        nst -= 1
-        sa = st_a[nst]
-        sb = st_b[nst]
-        sing = split_pole and sb == s_out
+    sa = s_in
+    while True:
+        sb = min(sa + L, e)
+        sing = False
+        if split_pole and not blocked and (sb >= s_out or s_out - sb < reach * (sb - sa)):
+            sb = s_out
+            sing = True
         base = HZ_HEAD + npc * PIECE_COLS
         n_used = 8
-        tail, scale, p1 = _fit(row, base, 8, i, sa, sb, sing, clock, Tr, Vr, cs, thr,
+        tail, scale, p1 = _fit(row, base, 8, i, sa, sb, sing, clock, Tr, Vr, cs, r0, thr,
                                direction, eps, A, B, alpha)
-        ok = tail <= TAIL_TOL * scale
-        if not ok:
+        if not tail <= TAIL_TOL * scale:
             n_used = NCH
-            tail, scale, p1 = _fit(row, base, NCH, i, sa, sb, sing, clock, Tr, Vr, cs, thr,
+            tail, scale, p1 = _fit(row, base, NCH, i, sa, sb, sing, clock, Tr, Vr, cs, r0, thr,
                                    direction, eps, A, B, alpha)
-            ok = tail <= TAIL_TOL * scale
-        if not ok and npc + nst + 2 <= MAX_PIECES and sb - sa > 1e-12 * (1.0 + sb):
-            m = 0.5 * (sa + sb)
-            st_a[nst] = m
-            st_b[nst] = sb
-            st_a[nst + 1] = sa
-            st_b[nst + 1] = m
-            nst += 2
-            continue
+            if not tail <= TAIL_TOL * scale and sb - sa > max(min_len, 1e-12 * (1.0 + sb)):
+                L = 0.5 * (sb - sa)
+                if sing:
+                    blocked = True
+                    reach = 1.0
+                continue
+        blocked = False
         _integrate_coeffs(row, base, n_used, 1.0 if sing else 0.5 * (sb - sa))
         row[base + PIECE_SA] = sa
         row[base + PIECE_SB] = sb
@@ -432,11 +554,35 @@ def hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha, s_i
         row[base + PIECE_CUM0] = cum
         row[base + PIECE_N] = n_used
         npc += 1
-        if not sing:
-            cum += _clenshaw(row, base + PIECE_COEF, n_used + 1, 1.0)
-    row[HZ_KIND] = KIND_CHEB
-    row[HZ_NP] = npc
-    return s_in, s_out, forced
+        row[HZ_NP] = npc
+        if sing:
+            row[HZ_S_OUT] = s_out
+            row[HZ_FORCED] = 1.0
+            if need == INF:
+                return INF, INF
+            return _solve_piece(row, base, need - cum, need), INF
+        total = _clenshaw(row, base + PIECE_COEF, n_used + 1, 1.0)
+        row[HZ_S_OUT] = sb
+        row[HZ_FORCED] = 0.0
+        if cum + total >= need:
+            return _solve_piece(row, base, need - cum, need), INF
+        cum += total
+        if sb >= e:
+            if e < s_out:
+                return INF, INF  # cut by s_cap
+            if forced:
+                # The forced level only touched (no pole to split): it switches there.
+                row[HZ_FORCED] = 1.0
+                return s_out, INF
+            if stop_at_end:
+                return INF, s_out
+            # The trajectory may re-enter the neighbourhood later in this mode: stop there.
+            return INF, _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps,
+                                    direction, s_out)
+        if npc == MAX_PIECES:
+            return INF, sb  # out of pieces: stop here and start over
+        L = 2.0 * (sb - sa)
+        sa = sb
 
 
 @njit(cache=True)
@@ -492,9 +638,9 @@ def hazard_total(row):
 
 @njit(cache=True)
 def hazard_solve(row, need):
-    """The s in the window with Lambda(s) = need > 0 (inf if the window's total is less).
+    """The s in the represented window with Lambda(s) = need > 0 (inf if its total is less).
     Closed form for the closed-valve time clock; else safeguarded Newton on the piece's
-    explicit Lambda (bisection when a step leaves the bracket)."""
+    explicit Lambda (:func:`_solve_piece`)."""
     s_in = row[HZ_S_IN]
     s_out = row[HZ_S_OUT]
     forced = row[HZ_FORCED] != 0.0
@@ -508,43 +654,14 @@ def hazard_solve(row, need):
         return s_out if forced else INF
     for p in range(npc):
         base = HZ_HEAD + p * PIECE_COLS
-        sing = row[base + PIECE_SING] != 0.0
-        last = p == npc - 1
-        s_a = row[base + PIECE_SA]
-        s_b = row[base + PIECE_SB]
-        if not sing:
+        if row[base + PIECE_SING] == 0.0:
             end = row[base + PIECE_CUM0] + _clenshaw(row, base + PIECE_COEF,
                                                      int(row[base + PIECE_N]) + 1, 1.0)
-            if end < need and not last:
-                continue
             if end < need:
+                if p < npc - 1:
+                    continue
                 return INF
-        rem = need - row[base + PIECE_CUM0]
-        lo = s_a
-        hi = s_b
-        F_lo = -rem
-        x = s_a
-        # Initial guess: the log term alone (singular) or linear interpolation.
-        if sing and row[base + PIECE_HF] > 0.0:
-            xg = s_b - (s_b - s_a) * math.exp(-rem / row[base + PIECE_HF])
-            if lo < xg < hi:
-                x = xg
-        for _ in range(100):
-            F_x = _piece_value(row, base, x) - rem if x > lo else F_lo
-            if abs(F_x) <= 1e-14 * (1.0 + need):
-                return x
-            if F_x < 0.0:
-                lo = x
-            else:
-                hi = x
-            if hi - lo <= 4e-16 * abs(hi):
-                return hi
-            w = _piece_rate(row, base, x)
-            xn = x - F_x / w if (w > 0.0 and w < INF) else 0.5 * (lo + hi)
-            if not (lo < xn < hi):
-                xn = 0.5 * (lo + hi)
-            x = xn
-        return hi
+        return _solve_piece(row, base, need - row[base + PIECE_CUM0], need)
     return INF
 
 
@@ -552,13 +669,14 @@ def hazard_solve(row, need):
 def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha,
                     s_cap):
     """Relative time at which lam_i + Lambda reaches E_i in this mode (inf if not), the window
-    (s_in, s_out), and the relative time at which to stop without switching (the re-entry
-    into the neighbourhood, or the end of a cut window; inf if none). Fills ``row`` for
-    :func:`hazard_cum`.
+    (s_in, end of its representation), and the relative time at which to stop without
+    switching (:func:`hazard_represent`; inf if none). Fills ``row`` for :func:`hazard_cum`.
 
     ``s_cap``: an earlier switching is already known (relative s). A window that opens
     after it (beyond the tie tolerance) cannot hold this step's switching nor any of its
-    hazard, so it is not represented (returns inf; the next step looks again)."""
+    hazard, so it is not represented (returns inf; the next step looks again); one that opens
+    before is represented only as far as needed. (The dense kernel calls
+    :func:`hazard_represent` directly, with the speed's coefficients computed once per mode.)"""
     s_in, s_out, forced = clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
     if s_cap < INF and s_in < INF and s_in > s_cap + 2.0 * max(1e-12, 1e-13 * s_cap):
         row[HZ_KIND] = KIND_NONE
@@ -566,24 +684,10 @@ def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, 
         row[HZ_S_OUT] = s_out
         row[HZ_FORCED] = 0.0
         return INF, s_in, s_out, INF
-    s_in, s_out, forced = hazard_fill(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B,
-                                      alpha, s_in, s_out, forced)
-    if s_in == INF:
-        return INF, s_in, s_out, INF
-    need = E_i - lam_i
-    if need <= 0.0:
-        return s_in, s_in, s_out, INF
-    s = hazard_solve(row, need)
-    if s < INF:
-        return s, s_in, s_out, INF
-    if forced:
-        return s_out, s_in, s_out, INF
-    if row[HZ_CUT] != 0.0:
-        return INF, s_in, s_out, s_out
-    # The trajectory may re-enter the neighbourhood later in this mode: stop there.
-    s_re = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps, direction,
-                       s_out)
-    return INF, s_in, s_out, s_re
+    r0 = _rates_for(clock, Tr, Vr, cs, A, B, alpha)
+    s_sw, s_stop = hazard_represent(row, i, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B,
+                                    alpha, s_in, s_out, forced, E_i - lam_i, s_cap)
+    return s_sw, s_in, row[HZ_S_OUT], s_stop
 
 
 @njit(cache=True)
