@@ -69,7 +69,10 @@ PIECE_COLS = PIECE_COEF + NCH + 1
 SCR_VALS = HZ_HEAD + MAX_PIECES * PIECE_COLS
 SCR_A = SCR_VALS + NCH
 SCR_INT = SCR_A + NCH + 2
-HZ_COLS = SCR_INT + NCH + 1
+SCR_S = SCR_INT + NCH + 1   # the piece's nodes (relative s)
+SCR_ACC = SCR_S + NCH       # their squared speed, without case i's own term
+SCR_EA = SCR_ACC + NCH      # exp(-alpha s) at them
+HZ_COLS = SCR_EA + NCH
 KIND_NONE, KIND_CLOSED_TIME, KIND_CHEB = 0, 1, 2
 
 
@@ -123,6 +126,18 @@ def speed_rates(r0, Tr, Vr, cs, A, B, alpha):
 
 
 @njit(cache=True)
+def _open_rate(s, r0q, k, g, A, B, alpha, Ea):
+    """An open valve's dT/ds at s from its rate r0q at the mode's start (Ea = exp(-alpha s)):
+    r0 e^{-k s} - g alpha B psi(k, alpha, s), or r0 e^{-k s} + g A phi(k, s) if alpha = 0."""
+    Ek = math.exp(-k * s)
+    if alpha == 0.0:
+        return r0q * Ek + g * A * phi(k, s)
+    if k >= alpha:
+        return r0q * Ek - g * alpha * B * Ea * phi(k - alpha, s)
+    return r0q * Ek - g * alpha * B * Ek * phi(alpha - k, s)
+
+
+@njit(cache=True)
 def clock_speed(s, r0, Vr, cs, A, B, alpha):
     """|dx/dt| at relative time s (arc length per second in (T_1, ..., T_N, P) space), from
     the rates r0 at the mode's start (:func:`speed_rates`).
@@ -143,14 +158,7 @@ def clock_speed(s, r0, Vr, cs, A, B, alpha):
         acc = (aB * Ea) ** 2
     for q in range(Vr.shape[0]):
         if Vr[q]:
-            k = cs[q, CASE_K]
-            Ek = math.exp(-k * s)
-            if alpha == 0.0:
-                d = r0[q] * Ek + cs[q, CASE_G] * A * phi(k, s)
-            elif k >= alpha:
-                d = r0[q] * Ek - cs[q, CASE_G] * aB * Ea * phi(k - alpha, s)
-            else:
-                d = r0[q] * Ek - cs[q, CASE_G] * aB * Ek * phi(alpha - k, s)
+            d = _open_rate(s, r0[q], cs[q, CASE_K], cs[q, CASE_G], A, B, alpha, Ea)
         else:
             d = r0[q] * math.exp(-cs[q, CASE_A] * s)
         acc += d * d
@@ -248,6 +256,39 @@ def _pole_residue(i, s_f, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alph
 
 
 @njit(cache=True)
+def _others_speed_sq(row, n, i, r0, Vr, cs, A, B, alpha):
+    """At the n nodes row[SCR_S:]: row[SCR_EA + j] = exp(-alpha s_j) and row[SCR_ACC + j] =
+    (dP/ds)^2 + sum over q != i of (dT_q/ds)^2 (the closed forms of :func:`clock_speed`).
+    Loops over the nodes innermost: their exponentials are independent, so they overlap in
+    the CPU (one after the other, each would wait for the last)."""
+    if alpha == 0.0:
+        for j in range(n):
+            row[SCR_EA + j] = 1.0
+            row[SCR_ACC + j] = A * A
+    else:
+        aB = alpha * B
+        for j in range(n):
+            Ea = math.exp(-alpha * row[SCR_S + j])
+            row[SCR_EA + j] = Ea
+            row[SCR_ACC + j] = (aB * Ea) ** 2
+    for q in range(Vr.shape[0]):
+        if q == i:
+            continue
+        rq = r0[q]
+        if Vr[q]:
+            k = cs[q, CASE_K]
+            gq = cs[q, CASE_G]
+            for j in range(n):
+                d = _open_rate(row[SCR_S + j], rq, k, gq, A, B, alpha, row[SCR_EA + j])
+                row[SCR_ACC + j] += d * d
+        else:
+            aq = cs[q, CASE_A]
+            for j in range(n):
+                d = rq * math.exp(-aq * row[SCR_S + j])
+                row[SCR_ACC + j] += d * d
+
+
+@njit(cache=True)
 def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B,
          alpha):
     """Interpolate the piece's smooth function at n Chebyshev points: w itself, or on the
@@ -257,26 +298,97 @@ def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, r0, thr, direction,
     (1 - T_k) / (1 - t) = k + 2 sum_{0<j<k} (k - j) T_j), so that the integral over the piece
     up to t is p(1) log(2 / (1 - t)) - int_{-1}^t q. Returns (tail, scale, p(1)): the last
     two coefficients of the interpolant and its largest value (inf, 0, 0 if a value is not
-    finite)."""
-    P_f = m_pressure(A, B, alpha, s_b) if sing else 0.0
+    finite).
+
+    The values are :func:`intensity` (regular piece) and :func:`_smooth_factor` (piece ending
+    at the pole), computed for all nodes together: case i's own rate comes with its gap
+    (the same exponential), the other coordinates from :func:`_others_speed_sq`."""
     c = 0.5 * (s_a + s_b)
     h = 0.5 * (s_b - s_a)
     o = base + PIECE_COEF
-    scale = 0.0
     nodes = NODES8 if n == 8 else NODES16
     omx = OMX8 if n == 8 else OMX16
     mat = CHEB8 if n == 8 else CHEB16
+    arc = clock == CLOCK_ARCLENGTH
     for j in range(n):
-        if sing:
-            v = _smooth_factor(i, h * omx[j], s_b, P_f, clock, Tr, Vr, cs, r0, thr, direction,
-                               eps, A, B, alpha)
+        row[SCR_S + j] = s_b - h * omx[j] if sing else c + h * nodes[j]
+    if arc:
+        _others_speed_sq(row, n, i, r0, Vr, cs, A, B, alpha)
+    if sing:
+        # Displacement from the forced state T_f (P_f) run back by sigma (see _smooth_factor)
+        # and case i's rate there, from the same phi (and psi).
+        T_f = thr + direction * eps
+        P_f = m_pressure(A, B, alpha, s_b)
+        if Vr[i]:
+            k = cs[i, CASE_K]
+            g = cs[i, CASE_G]
+            f = cs[i, CASE_F]
+            for j in range(n):
+                tau = -h * omx[j]
+                ph = phi(k, tau)
+                if alpha == 0.0:
+                    c0 = g * P_f + f - k * T_f
+                    dT = ph * c0 + g * A * lin_int(k, tau)
+                    d = c0 * (1.0 - k * ph) + g * A * ph
+                else:
+                    c0 = g * A + f - k * T_f
+                    ps = psi(k, alpha, tau)
+                    dT = ph * c0 + g * (P_f - A) * ps
+                    if arc:
+                        d = c0 * (1.0 - k * ph) + g * (B * row[SCR_EA + j] - (P_f - A) * k * ps)
+                row[SCR_VALS + j] = -direction * dT
+                if arc:
+                    row[SCR_ACC + j] += d * d
         else:
-            v = intensity(i, c + h * nodes[j], clock, Tr, Vr, cs, r0, thr, direction, eps, A,
-                          B, alpha)
+            a = cs[i, CASE_A]
+            rf = cs[i, CASE_B] - a * T_f
+            for j in range(n):
+                ph = phi(a, -h * omx[j])
+                row[SCR_VALS + j] = -direction * ph * rf
+                if arc:
+                    d = rf * (1.0 - a * ph)
+                    row[SCR_ACC + j] += d * d
+        for j in range(n):
+            gap = row[SCR_VALS + j]
+            if not gap > 0.0:
+                return INF, 0.0, 0.0
+            cj = math.sqrt(row[SCR_ACC + j]) if arc else 1.0
+            row[SCR_VALS + j] = cj * (h * omx[j]) / gap
+    else:
+        if Vr[i]:
+            for j in range(n):
+                sj = row[SCR_S + j]
+                row[SCR_VALS + j] = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, sj)
+                if arc:
+                    d = _open_rate(sj, r0[i], cs[i, CASE_K], cs[i, CASE_G], A, B, alpha,
+                                   row[SCR_EA + j])
+                    row[SCR_ACC + j] += d * d
+        else:
+            # T = T0 + T'(0) phi(a, s) and T' = T'(0) e^{-a s} = T'(0) (1 - a phi(a, s)).
+            a = cs[i, CASE_A]
+            ri = cs[i, CASE_B] - a * Tr[i]
+            for j in range(n):
+                ph = phi(a, row[SCR_S + j])
+                row[SCR_VALS + j] = Tr[i] + ri * ph
+                if arc:
+                    d = ri * (1.0 - a * ph)
+                    row[SCR_ACC + j] += d * d
+        for j in range(n):
+            u = direction * (row[SCR_VALS + j] - thr)
+            if u < -eps:
+                row[SCR_VALS + j] = 0.0
+                continue
+            gap = eps - u
+            if gap <= 0.0:
+                return INF, 0.0, 0.0
+            cj = math.sqrt(row[SCR_ACC + j]) if arc else 1.0
+            row[SCR_VALS + j] = cj / gap
+    scale = 0.0
+    for j in range(n):
+        v = row[SCR_VALS + j]
         if not (abs(v) < INF):
             return INF, 0.0, 0.0
         scale = max(scale, abs(v))
-        row[SCR_VALS + j] = v
     # a_k = sum_j mat[k, j] v_j: the discrete cosine transform as a fixed matrix product.
     for k in range(n):
         acc = 0.0
@@ -377,23 +489,69 @@ def _piece_rate(row, base, s):
 
 
 @njit(cache=True)
-def _solve_piece(row, base, rem, need):
-    """The s in piece ``base`` at which its integral reaches rem (> 0; the piece's total is at
-    least rem): safeguarded Newton on the piece's explicit Lambda (bisection when a step leaves
-    the bracket), from the log term alone (singular piece) or the piece's left end."""
+def _piece_eval(row, base, s):
+    """(Lambda, w, w') of the piece at s (its integral from s_a, and the first two
+    derivatives): one Clenshaw recurrence and its two derivatives in t, run together (three
+    independent chains, so they overlap in the CPU)."""
     s_a = row[base + PIECE_SA]
     s_b = row[base + PIECE_SB]
+    n = int(row[base + PIECE_N])
+    h = 0.5 * (s_b - s_a)
+    t = min(max((2.0 * s - (s_a + s_b)) / (s_b - s_a), -1.0), 1.0)
+    o = base + PIECE_COEF
+    b1 = 0.0
+    b2 = 0.0
+    d1 = 0.0
+    d2 = 0.0
+    e1 = 0.0
+    e2 = 0.0
+    tt = 2.0 * t
+    for k in range(n, 0, -1):
+        e0 = 4.0 * d1 + tt * e1 - e2
+        d0 = 2.0 * b1 + tt * d1 - d2
+        b0 = tt * b1 - b2 + row[o + k]
+        e2 = e1
+        e1 = e0
+        d2 = d1
+        d1 = d0
+        b2 = b1
+        b1 = b0
+    v = t * b1 - b2 + row[o]
+    w = (b1 + t * d1 - d2) / h
+    dw = (2.0 * d1 + t * e1 - e2) / (h * h)
+    if row[base + PIECE_SING] != 0.0:
+        if s >= s_b:
+            return INF, INF, INF
+        r = s_b - s
+        hf = row[base + PIECE_HF]
+        v += hf * math.log((s_b - s_a) / r)
+        w += hf / r
+        dw += hf / (r * r)
+    return v, w, dw
+
+
+@njit(cache=True)
+def _solve_piece(row, base, rem, need):
+    """The s in piece ``base`` at which its integral reaches rem (> 0; the piece's total is at
+    least rem): safeguarded Halley iteration on the piece's explicit Lambda (bisection when a
+    step leaves the bracket), from the log term alone (singular piece) or the piece's left
+    end. It stops when |Lambda - rem| <= 1e-14 (1 + need), or when the last step is predicted
+    to get there: Newton's error after a step dx is about |Lambda''| dx^2 / 2, and Halley's
+    is of third order, smaller still."""
+    s_a = row[base + PIECE_SA]
+    s_b = row[base + PIECE_SB]
+    tol = 1e-14 * (1.0 + need)
     lo = s_a
     hi = s_b
-    F_lo = -rem
     x = s_a
     if row[base + PIECE_SING] != 0.0 and row[base + PIECE_HF] > 0.0:
         xg = s_b - (s_b - s_a) * math.exp(-rem / row[base + PIECE_HF])
         if lo < xg < hi:
             x = xg
     for _ in range(100):
-        F_x = _piece_value(row, base, x) - rem if x > lo else F_lo
-        if abs(F_x) <= 1e-14 * (1.0 + need):
+        v, w, dw = _piece_eval(row, base, x)
+        F_x = v - rem if x > s_a else -rem
+        if abs(F_x) <= tol:
             return x
         if F_x < 0.0:
             lo = x
@@ -401,10 +559,21 @@ def _solve_piece(row, base, rem, need):
             hi = x
         if hi - lo <= 4e-16 * abs(hi):
             return hi
-        w = _piece_rate(row, base, x)
-        xn = x - F_x / w if (w > 0.0 and w < INF) else 0.5 * (lo + hi)
+        if w > 0.0 and w < INF:
+            dx = -F_x / w
+            den = 1.0 + 0.5 * dx * dw / w
+            if den > 0.5:
+                dx /= den  # Halley
+            xn = x + dx
+            done = 0.5 * abs(dw) * dx * dx <= tol
+        else:
+            xn = 0.5 * (lo + hi)
+            done = False
         if not (lo < xn < hi):
             xn = 0.5 * (lo + hi)
+            done = False
+        if done:
+            return xn
         x = xn
     return hi
 
