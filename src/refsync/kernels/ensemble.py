@@ -37,8 +37,8 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      NOISE_LEV, NOISE_WAIT, OPT_CLOCK, OPT_METHOD, REM_DITHER, REM_LOCKOUT,
                      OPT_RECORD_EVENTS, OPT_RECORD_STATES, RACK_CASE, RUN_DT, RUN_SAMPLE_DT,
                      RUN_T0, RUN_T_END, STAGE_ALPHA, STAGE_BETA)
-from .hazard import (HZ_COLS, HZ_S_OUT, clock_window, hazard_cum, hazard_represent,
-                     speed_rates)
+from .hazard import (HZ_COLS, HZ_S_OUT, hazard_cum, hazard_represent, speed_rates,
+                     window_end, window_entry)
 from .rack import m_cross, m_pressure, m_temp, mode_coeffs, rack_next
 from .rng import exponential, uniform01
 
@@ -213,12 +213,12 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         if has_rack:
             s_rack, rack_dir = rack_next(st, K, clock_state[r, CLK_TIMER], A, B, alpha, p_on,
                                          p_off, min_step)
-        # Time and arclength clocks: each case's window first (level crossings only), and
-        # an upper bound on the step: the earliest forced end, known candidate, stage change
-        # or stop. A case's hazard is then represented (kernels/hazard.py) in the order of
-        # the windows' entries, only while its window opens before the bound, and only as
-        # far as it is needed: up to its switching, or just past the bound; each switching
-        # found lowers the bound.
+        # Time and arclength clocks: each case's entry into its neighbourhood first (one
+        # level crossing), and an upper bound on the step: the earliest known candidate,
+        # stage change or stop. Then, in the order of the entries and only while a window
+        # opens before the bound, the window's end and the hazard on it (kernels/hazard.py),
+        # represented only as far as it is needed: up to the switching, or just past the
+        # bound; each switching (or stop) found lowers the bound.
         n_pend = 0
         s_bound = min(s_rack, t_stop - t_now)
         for q in range(N):
@@ -240,17 +240,12 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 cand[q] = _case_cross(cs, q, Tr[q], Vr[q], A, B, alpha, L, direction, 0.0)
             else:
                 cand[q] = INF
-                w_in, w_out, w_forced = clock_window(q, Tr, Vr, cs, thr, direction, eq, A, B,
-                                                     alpha)
+                w_in = window_entry(q, Tr, Vr, cs, thr, direction, eq, A, B, alpha)
                 if w_in < INF:
                     win_in[q] = w_in
-                    win_out[q] = w_out
-                    win_forced[q] = w_forced
                     win_thr[q] = thr
                     pend[n_pend] = q
                     n_pend += 1
-                    if w_forced and w_out < s_bound:
-                        s_bound = w_out
             if cand[q] < s_min:
                 s_min = cand[q]
         if n_pend > 0:
@@ -268,6 +263,8 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 n_pend -= 1
                 pend[p_best] = pend[n_pend]
                 direction = -1.0 if Vr[q] else 1.0
+                win_out[q], win_forced[q] = window_end(q, win_in[q], Tr, Vr, cs, win_thr[q],
+                                                       direction, cs[q, CASE_EPS], A, B, alpha)
                 cand[q], s_stop = hazard_represent(
                     hz[q], q, clock, Tr, Vr, cs, r0, win_thr[q], direction, cs[q, CASE_EPS],
                     A, B, alpha, win_in[q], win_out[q], win_forced[q], lev[q] - lam[q],

@@ -166,16 +166,19 @@ def clock_speed(s, r0, Vr, cs, A, B, alpha):
 
 
 @njit(cache=True)
-def clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
-    """Relative window [s_in, s_out] of the current mode during which case i's trajectory lies
-    in the eps-neighbourhood of its active facet, and whether it ends by the forced switch
-    (u = eps) rather than by leaving the neighbourhood. s_in = inf if it never enters."""
+def window_entry(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """Relative time at which case i's trajectory enters the eps-neighbourhood of its active
+    facet in the current mode (inf if never): the start of :func:`clock_window`."""
+    return _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps, direction, 0.0)
+
+
+@njit(cache=True)
+def window_end(i, s_in, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """(s_out, forced): the end of the window that starts at s_in (< inf), and whether it
+    ends by the forced switch (u = eps) rather than by leaving the neighbourhood."""
     L_in = thr - direction * eps
-    L_force = thr + direction * eps
-    s_in = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, direction, 0.0)
-    if s_in == INF:
-        return INF, INF, False
-    s_force = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_force, direction, s_in)
+    s_force = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr + direction * eps, direction,
+                          s_in)
     s_exit = INF
     if Vr[i]:
         # Only the open flow can turn back (it has at most one critical point).
@@ -189,8 +192,20 @@ def clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
         elif u_rate < 0.0:
             s_exit = _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, L_in, -direction, s_in)
     if s_exit < s_force:
-        return s_in, s_exit, False
-    return s_in, s_force, True
+        return s_exit, False
+    return s_force, True
+
+
+@njit(cache=True)
+def clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
+    """Relative window [s_in, s_out] of the current mode during which case i's trajectory lies
+    in the eps-neighbourhood of its active facet, and whether it ends by the forced switch
+    (u = eps) rather than by leaving the neighbourhood. s_in = inf if it never enters."""
+    s_in = window_entry(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+    if s_in == INF:
+        return INF, INF, False
+    s_out, forced = window_end(i, s_in, Tr, Vr, cs, thr, direction, eps, A, B, alpha)
+    return s_in, s_out, forced
 
 
 @njit(cache=True)
