@@ -12,6 +12,8 @@ including points close to the pole (there Lambda is as sensitive to the pole's p
 crossing time known to rounding, as w(s) per second: the reference is taken at the same
 distance from its own 30-digit pole, which must agree with the kernel's to 1e-14); its
 inverse (the switching time for a target E) must give Lambda_ref = E to the same accuracy.
+The dense kernel's lazy path (:func:`refsync.kernels.hazard.hazard_represent`: pieces from
+s_in only up to the switching or a cap) is checked the same way.
 """
 import math
 
@@ -169,3 +171,58 @@ def test_closed_valve_time_clock_is_the_closed_form():
         u = b / a + (4.0 - b / a) * math.exp(-a * s) - 5.0
         lam = (math.log(0.2 / (0.1 - u)) - math.log((c0 + a * 0.1) / (c0 - a * u))) / (c0 - a * 0.1)
         assert lam == pytest.approx(E, rel=1e-12)
+
+
+@pytest.mark.parametrize("clock", sorted(CLOCKS))
+@pytest.mark.parametrize("preset,n_cases,alpha_zero,seed", CASES)
+def test_lazy_representation_up_to_the_switching_or_the_cap(clock, preset, n_cases,
+                                                             alpha_zero, seed):
+    """The dense kernel's path (hazard_represent with a need and a cap): pieces are built from
+    s_in only as far as needed. The switching time it returns must give Lambda_ref = need
+    (30 digits) to RTOL; with a cap inside the window and a need beyond it, it must return no
+    switching and represent Lambda correctly up to the cap."""
+    mp.mp.dps = 30
+    rng = np.random.default_rng(200 + seed)
+    row = np.zeros(H.HZ_COLS)
+    for cs, T, V, A, B, alpha, i in random_windows(preset, n_cases, alpha_zero, seed, 3):
+        direction = -1.0 if V[i] else 1.0
+        thr = cs[i, CASE_TL] if V[i] else cs[i, CASE_TU]
+        s_in, s_out, forced = H.clock_window(i, T, V, cs, thr, direction, 0.1, A, B, alpha)
+        r0 = np.empty(len(T))
+        H.speed_rates(r0, T, V, cs, A, B, alpha)
+        flow = MpFlow(cs, T, V, A, B, alpha)
+        shift = mp.mpf(0)
+        if forced:
+            s_f = mp.findroot(lambda r: mp.mpf("0.1") - direction * (flow.T(i, r) - thr),
+                              mp.mpf(s_out))
+            shift = s_f - mp.mpf(s_out)
+
+        def stretch(x):
+            # The kernel's window [s_in, s_out] onto the reference's [s_in, s_f]: the same
+            # point near s_in, the same distance from the pole near it (see above).
+            return mp.mpf(x) + shift * (mp.mpf(x) - s_in) / (s_out - s_in)
+        full = float(lam_ref(flow, i, clock, thr, direction, 0.1, s_in, mp.mpf(s_out) + shift)
+                     ) if not forced else math.inf
+        for need in rng.exponential(1.0, 2):
+            s_sw, s_stop = H.hazard_represent(row, i, CLOCKS[clock], T, V, cs, r0, thr,
+                                              direction, 0.1, A, B, alpha, s_in, s_out,
+                                              forced, need, math.inf)
+            if need > full:
+                assert s_sw == math.inf
+                continue
+            assert s_in <= s_sw <= s_out
+            assert abs(H.hazard_cum(row, s_sw) - need) <= RTOL * need
+            ref = float(lam_ref(flow, i, clock, thr, direction, 0.1, s_in, stretch(s_sw)))
+            assert abs(ref - need) <= RTOL * need, (clock, preset, need, ref)
+        cap = s_in + 0.4 * (s_out - s_in)
+        at_cap = float(lam_ref(flow, i, clock, thr, direction, 0.1, s_in, stretch(cap)))
+        s_sw, s_stop = H.hazard_represent(row, i, CLOCKS[clock], T, V, cs, r0, thr, direction,
+                                          0.1, A, B, alpha, s_in, s_out, forced,
+                                          2.0 * at_cap + 1.0, cap)
+        # No switching before the cap (a piece that comes close to the pole may run on to
+        # it, and then the switching beyond the cap is found, and must be right).
+        assert s_stop == math.inf and row[H.HZ_S_OUT] >= cap
+        assert s_sw == math.inf or (s_sw > cap and abs(H.hazard_cum(row, s_sw) - 2.0 * at_cap
+                                                       - 1.0) <= RTOL * (2.0 * at_cap + 1.0))
+        got = H.hazard_cum(row, cap)
+        assert abs(got - at_cap) <= RTOL * at_cap
