@@ -33,11 +33,10 @@ from refsync.model.compressor import Compressor
 from refsync.noise.thickening import NoiseSpec
 
 CLOCKS = ("distance", "arclength", "time")
-# Trajectories per run: 100 (the refsync bench default), fewer for the clocks whose hazard is
-# integrated by adaptive quadrature (tens of microseconds per event) so that each run stays
-# at a few seconds.
+# Trajectories per run: 100 (the refsync bench default) for every clock since issue 12 (the
+# time and arclength hazards are no longer adaptive quadratures: a few seconds per run).
 N_TRAJ = {("distance", 0.0): 100, ("arclength", 0.0): 100, ("time", 0.0): 100,
-          ("distance", 0.1): 100, ("arclength", 0.1): 4, ("time", 0.1): 10}
+          ("distance", 0.1): 100, ("arclength", 0.1): 100, ("time", 0.1): 100}
 
 
 def best_of(repeat, *args, **kwargs) -> dict:
