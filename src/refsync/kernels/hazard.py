@@ -8,10 +8,13 @@ intensity is
     w(s) = c(s) / gap(s),   gap(s) = eps - u_i(s),   c = 1 (time) or |dx/ds| (arclength).
 
 The window ends either by leaving the neighbourhood or at the forced point s_f (gap = 0),
-where w has a simple pole. :func:`hazard_build` represents the cumulative hazard
-Lambda(s) = int_{s_in}^s w on the window once, and :func:`hazard_cum` / :func:`hazard_solve`
-evaluate and invert it (the root finder works on this explicit function: no quadrature is run
-at its steps):
+where w has a simple pole. :func:`hazard_represent` represents the cumulative hazard
+Lambda(s) = int_{s_in}^s w on the window, from s_in and only as far as it is needed (up to
+the switching, or just past a cap: an earlier switching known already), and
+:func:`hazard_cum` / :func:`hazard_solve` evaluate and invert it (the root finder works on
+this explicit function: no quadrature is run at its steps); :func:`hazard_build` represents
+a whole window. The arclength speed is evaluated from the mode's rates at its start
+(:func:`speed_rates`, :func:`clock_speed`: one or two exponentials per coordinate):
 
 * **Closed valve, time clock: closed form.** T(s) = b/a + (T(s_in) - b/a) e^{-a (s - s_in)},
   so with C = b/a - T_u - eps > 0 and g0 = gap(s_in),
@@ -34,13 +37,19 @@ at its steps):
   (first with 8 points, then 16); since the tail is then bounded by a geometric series of
   ratio rho^-1 <= (|a_{n-1}| / |a_{n-2}|)-ish, the uniform error of the smooth factor is a
   few times TAIL_TOL relative, and so the relative error of Lambda (whose integrand is that
-  factor times a positive singular weight) is of the same order. Pieces that fail are
-  halved (at most MAX_PIECES pieces per window, built once per window and mode).
+  factor times a positive singular weight) is of the same order. Pieces run from s_in to
+  the right: the first about twice the switching time guessed from the pole's residue,
+  each next twice the last, one that ends within POLE_REACH of its lengths of the pole
+  running to the pole; a piece that fails with 8 and 16 points is halved (accepted failing
+  only below 1e-6 of the span); after MAX_PIECES pieces the kernel stops there and starts
+  over (exact: nothing is extrapolated).
   ``tests/test_hazard.py`` compares Lambda with mpmath at 30 digits on random windows and
   asserts a relative error below 1e-12.
 
-Cost per window and mode: 8 or 16 evaluations of the closed-form flow (times N for the
-arclength speed) and an O(n^2) cosine transform; then each evaluation of Lambda is O(n).
+Cost per piece: 8 or 16 evaluations of the closed-form flow (times N for the arclength
+speed; the nodes of a piece are evaluated together, so their exponentials overlap in the
+CPU) and an n x n cosine transform; then each evaluation of Lambda is O(n), and a root
+takes about two (Halley, with Lambda's first two derivatives from the same Clenshaw pass).
 """
 import math
 
