@@ -13,7 +13,9 @@ alternated ``--repeats`` times, each cold run with its own new folder.
 ``--profile`` runs the command in this process with an empty cache and numba's event API
 (``numba.core.event``: one ``numba:compile`` event per compiled signature, nested for
 functions compiled while compiling a caller), and prints each function's own compile time
-(its event's duration less the nested ones) and the import time of refsync's modules.
+(its event's duration less the nested ones, in CPU seconds of the compiling thread, which
+depend less on the load of a shared machine than wall seconds, and in wall seconds) and the
+import time of refsync's modules. ``--full`` with ``--profile`` profiles the Quickstart.
 """
 from __future__ import annotations
 
@@ -68,19 +70,22 @@ def profile(full: bool) -> dict:
             self.stack = []
 
         def on_start(self, ev):
-            self.stack.append([time.perf_counter(), 0.0])
+            self.stack.append([time.perf_counter(), time.thread_time(), 0.0, 0.0])
 
         def on_end(self, ev):
-            start, nested = self.stack.pop()
+            start, start_cpu, nested, nested_cpu = self.stack.pop()
             total = time.perf_counter() - start
+            total_cpu = time.thread_time() - start_cpu
             if self.stack:
-                self.stack[-1][1] += total
+                self.stack[-1][2] += total
+                self.stack[-1][3] += total_cpu
             disp = ev.data["dispatcher"]
             name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}"
-            spans.append((name, total - nested, total))
+            spans.append((name, total - nested, total_cpu - nested_cpu))
 
     listener = Listener()
     started = time.perf_counter()
+    started_cpu = time.process_time()
     with event.install_listener("numba:compile", listener):
         try:
             main(command(full, str(Path(tmp) / "out"))[1:])
@@ -88,15 +93,16 @@ def profile(full: bool) -> dict:
             if stop.code not in (0, None):
                 raise
     wall = time.perf_counter() - started
+    cpu = time.process_time() - started_cpu
     per = {}
-    for name, own, _ in spans:
-        n, s = per.get(name, (0, 0.0))
-        per[name] = (n + 1, s + own)
-    rows = sorted(({"function": k, "signatures": n, "own_compile_s": s}
-                   for k, (n, s) in per.items()), key=lambda r: -r["own_compile_s"])
+    for name, own, own_cpu in spans:
+        n, s, c = per.get(name, (0, 0.0, 0.0))
+        per[name] = (n + 1, s + own, c + own_cpu)
+    rows = sorted(({"function": k, "signatures": n, "own_compile_s": s, "own_compile_cpu_s": c}
+                   for k, (n, s, c) in per.items()), key=lambda r: -r["own_compile_cpu_s"])
     return {"command": " ".join(command(full, "DIR")), "import_refsync_s": import_s,
-            "wall_s": wall, "compile_s": sum(r["own_compile_s"] for r in rows),
-            "functions": rows}
+            "wall_s": wall, "cpu_s": cpu, "compile_s": sum(r["own_compile_s"] for r in rows),
+            "compile_cpu_s": sum(r["own_compile_cpu_s"] for r in rows), "functions": rows}
 
 
 def main():
@@ -104,14 +110,18 @@ def main():
     ap.add_argument("--full", action="store_true", help="refsync reproduce without --quick")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--top", type=int, default=40, help="--profile: functions listed")
     ap.add_argument("--cmd", default=None, help="another command line to time cold and warm")
     args = ap.parse_args()
     if args.profile:
         res = profile(args.full)
-        print(f"{res['command']}: wall {res['wall_s']:.1f} s (cold), compile {res['compile_s']:.1f}"
-              f" s, import refsync {res['import_refsync_s']:.1f} s")
-        for r in res["functions"]:
-            print(f"  {r['own_compile_s']:7.2f} s  {r['signatures']} sig  {r['function']}")
+        print(f"{res['command']}: wall {res['wall_s']:.1f} s (cold; CPU {res['cpu_s']:.1f} s),"
+              f" compile {res['compile_s']:.1f} s (CPU {res['compile_cpu_s']:.1f} s),"
+              f" import refsync {res['import_refsync_s']:.1f} s; per function: own compile"
+              " CPU s (wall s), signatures")
+        for r in res["functions"][:args.top]:
+            print(f"  {r['own_compile_cpu_s']:7.2f} ({r['own_compile_s']:6.2f})  {r['signatures']:2d}"
+                  f"  {r['function']}")
         return
     res = cold_warm(args.full, args.repeats, args.cmd.split() if args.cmd else None)
     print(json.dumps(res, indent=1))

@@ -1,5 +1,6 @@
 """The ensemble simulation kernel: exact event-driven simulation of the refrigeration hybrid
-system with (optional) switching noise, in parallel over trajectories.
+system with (optional) switching noise, on several threads over trajectories
+(:mod:`refsync.kernels.threads`).
 
 Everything here works on plain arrays. One call advances every trajectory from its state in
 the state arrays to ``t_stop`` (or until its event or sample buffer is full), so the driver
@@ -27,7 +28,7 @@ rules and gives the same events at a cost per event independent of N (docs/perfo
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_OPEN_LAST, CLK_OPEN_OTHER, CLK_T, CLK_TIMER, CNT_J,
@@ -40,6 +41,7 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
 from .hazard import HZ_COLS, clock_candidate, hazard_cum
 from .rack import m_cross, m_pressure, m_temp, mode_coeffs, rack_next
 from .rng import exponential, uniform01
+from .threads import for_each_trajectory
 
 INF = math.inf
 CLOCK_DISTANCE, CLOCK_ARCLENGTH, CLOCK_TIME = 0, 1, 2
@@ -155,7 +157,7 @@ def samples_before(r, t_to, t0, sample_dt, counts):
     return max(0, n_end - counts[r, CNT_KSAMPLE])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
                   counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
     """Advance trajectory r to t_stop with the exact method (arrays: module docstring)."""
@@ -316,7 +318,7 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         counts[r, CNT_STATUS] = FINISHED
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_one_sampled(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
                     counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
     """The paper's sampled implementation: the exact flow is sampled every dt seconds, the
@@ -420,25 +422,19 @@ def run_one_sampled(r, t_stop, times, options, cs, stages, control, x, valve, cl
         counts[r, CNT_STATUS] = FINISHED
 
 
-@njit(cache=True, parallel=True)
 def run_ensemble(t_stop, times, options, cs, stages, control, x, valve, clock_state, counts,
-                 noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
-    """Advance every running trajectory to t_stop (arrays: :mod:`refsync.kernels.layout`)."""
-    n = x.shape[0]
-    for r in prange(n):
-        if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
-            continue
-        counts[r, CNT_STATUS] = RUNNING
-        # np.int64(r): prange's index is unsigned in the loop body, and the callee would be
-        # compiled a second time for it (benchmarks/cold_start.py --profile).
-        if options[OPT_METHOD] == METHOD_EXACT:
-            run_one_exact(np.int64(r), t_stop, times, options, cs, stages, control, x, valve,
-                          clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                          sm_count)
-        else:
-            run_one_sampled(np.int64(r), t_stop, times, options, cs, stages, control, x, valve,
-                            clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x,
-                            sm_v, sm_count)
+                 noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, threads=None):
+    """Advance every running trajectory to t_stop (s) (arrays: :mod:`refsync.kernels.layout`),
+    on ``threads`` threads (default numba's setting; :mod:`refsync.kernels.threads`). Plain
+    Python: a compiled ``prange`` wrapper recompiles the whole kernel (docs/performance.md,
+    "Cold start")."""
+    status = counts[:, CNT_STATUS]
+    rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
+    status[rows] = RUNNING
+    run_one = run_one_exact if options[OPT_METHOD] == METHOD_EXACT else run_one_sampled
+    args = (float(t_stop), times, options, cs, stages, control, x, valve, clock_state, counts,
+            noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count)
+    for_each_trajectory(lambda r: run_one(r, *args), rows, threads)
 
 
 @njit(cache=True)

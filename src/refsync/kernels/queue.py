@@ -52,7 +52,7 @@ valve opened meanwhile) is met by deferring again when it comes.
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
@@ -71,6 +71,7 @@ from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
 from .hazard import HZ_COLS, clock_candidate, closed_time_lam, closed_time_switch, hazard_cum
 from .heap import heap_pop, heap_push, heapify
 from .rng import uniform01
+from .threads import for_each_trajectory
 
 INF = math.inf
 # Lower bounds are lowered by this much (absolute s, and relative to s and |t|) so that
@@ -163,7 +164,7 @@ def _lock_defer(q, T, t_now, tc, free, over, a, b, Tu, wait):
     return min(s_over, s_free)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
                   clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
                   sm_count, qstats):
@@ -710,21 +711,19 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         counts[r, CNT_STATUS] = FINISHED
 
 
-@njit(cache=True, parallel=True)
 def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x, valve,
                        clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                       sm_count, qstats):
-    """Advance every running trajectory to t_stop with :func:`run_one_queue`."""
-    n = x.shape[0]
-    for r in prange(n):
-        if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
-            continue
-        counts[r, CNT_STATUS] = RUNNING
-        # np.int64(r): prange's index is unsigned in the loop body, and run_one_queue would be
-        # compiled a second time for it (-37 % cold compile, benchmarks/cold_start.py --profile).
-        run_one_queue(np.int64(r), t_stop, times, options, cs, stages, control, group, kg, x,
-                      valve, clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                      sm_count, qstats)
+                       sm_count, qstats, threads=None):
+    """Advance every running trajectory to t_stop (s) with :func:`run_one_queue`, on
+    ``threads`` threads (default numba's setting; :mod:`refsync.kernels.threads`). Plain
+    Python: a compiled ``prange`` wrapper cost 10 s of cold compilation."""
+    status = counts[:, CNT_STATUS]
+    rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
+    status[rows] = RUNNING
+    t_stop = float(t_stop)
+    args = (t_stop, times, options, cs, stages, control, group, kg, x, valve, clock_state,
+            counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, qstats)
+    for_each_trajectory(lambda r: run_one_queue(r, *args), rows, threads)
 
 
 def k_groups(k):

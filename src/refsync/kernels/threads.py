@@ -1,0 +1,84 @@
+"""Trajectories on several cores: a compiled per-trajectory kernel called from Python threads.
+
+Why not ``numba.prange``: numba compiles a ``parallel=True`` wrapper by linking the whole
+callee (the per-trajectory kernel and every helper it calls) into the wrapper's module and
+optimizing it all again, plus the parallel gufunc around the loop; for the event-queue kernel
+that wrapper alone took 10.4 s of a 50 s cold compile (``benchmarks/cold_start.py
+--profile``, docs/performance.md "Cold start"), for a loop of four lines. Here the
+per-trajectory kernels are compiled with ``nogil=True`` and called once per trajectory from
+``threads`` Python threads (the calling thread is one of them), each taking the next
+trajectory not yet taken. A trajectory owns its rows of every array (state, counters, random
+stream, buffers), so the results do not depend on the number of threads or on which thread
+ran which trajectory.
+
+The number of threads is numba's (``numba.set_num_threads``, as set by
+:func:`refsync.simulation.set_threads`; all cores by default), so ``--threads`` keeps its
+meaning.
+"""
+from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor, wait
+
+_pool: ThreadPoolExecutor | None = None
+_pool_workers = 0
+_pool_lock = threading.Lock()
+
+
+def kernel_threads() -> int:
+    """The number of threads the kernels use (numba's setting for the calling thread)."""
+    import numba
+    return numba.get_num_threads()
+
+
+def _executor(workers: int) -> ThreadPoolExecutor:
+    """A pool with at least ``workers`` threads, kept for the next call (starting threads
+    costs ~0.1 ms each, a kernel call can be shorter)."""
+    global _pool, _pool_workers
+    with _pool_lock:
+        if _pool is None or _pool_workers < workers:
+            if _pool is not None:
+                _pool.shutdown(wait=False)
+            _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="refsync-kernel")
+            _pool_workers = workers
+        return _pool
+
+
+def for_each_trajectory(run_one, rows, threads: int | None = None) -> None:
+    """Call ``run_one(r)`` for every trajectory index r in ``rows`` (ints), on ``threads``
+    threads (default :func:`kernel_threads`). ``run_one`` should spend its time in a
+    ``nogil`` kernel; it must touch only trajectory r's rows. An exception in any call is
+    raised here, after the other threads have stopped taking trajectories."""
+    rows = [int(r) for r in rows]
+    threads = kernel_threads() if threads is None else int(threads)
+    threads = max(1, min(threads, len(rows)))
+    if threads == 1:
+        for r in rows:
+            run_one(r)
+        return
+    taken = iter(rows)
+    lock = threading.Lock()
+    stop = threading.Event()
+
+    def work():
+        while not stop.is_set():
+            with lock:
+                r = next(taken, None)
+            if r is None:
+                return
+            try:
+                run_one(r)
+            except BaseException:
+                stop.set()
+                raise
+
+    futures = [_executor(threads - 1).submit(work) for _ in range(threads - 1)]
+    try:
+        work()
+    except BaseException:
+        stop.set()
+        raise
+    finally:
+        wait(futures)  # the others finish their current trajectory
+    for fut in futures:
+        fut.result()  # raises a worker's exception
