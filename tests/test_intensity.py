@@ -252,3 +252,25 @@ def test_parse_plane_accepts_strings_and_names_n_case_axes():
     assert parse_plane(("T_3", "T_2"), 3) == ("T_3", "T_2")
     with pytest.raises(InputError, match="T_4"):
         parse_plane("T_4,P", 3)
+
+
+def test_exact_grids_do_not_depend_on_the_threads(paper):
+    """The exact estimator runs trajectories on the kernel threads: 1 and 2 threads give the
+    same bits, per trajectory and in the mean."""
+    import numba
+    from refsync.simulation import set_threads
+    run = refsync.simulate(paper, 2e4, [[0, 0, 15.23]], noise=refsync.NoiseSpec(0.1), n=5,
+                           seed=8, progress=False)
+    before = numba.get_num_threads()
+    grids = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            set_threads(threads)
+            grids.append((curve_intensity(run, ("T_1", "P"), 30, per_trajectory=True),
+                          curve_intensity(run, ("T_1", "T_2"), 20)))
+    finally:
+        set_threads(before)
+    for one, two in zip(*grids):
+        assert np.array_equal(one.values, two.values)
+        assert one.attrs["outside"] == two.attrs["outside"]
+    assert grids[0][0].values.sum() > 0

@@ -70,6 +70,7 @@ from ..errors import InputError
 from ..kernels.intensity import (dense_kernel, exact_generic_kernel, exact_intensity_kernel,
                                  samples_intensity_kernel)
 from ..kernels.layout import case_table, manifold_array
+from ..kernels.threads import for_each_trajectory
 from ..model.parameters import CaseParameters, Plant
 
 QUANTITIES = ("arclength", "time")
@@ -412,7 +413,15 @@ def _exact(result, plant, cx, cy, ex, ey, lo, hi, want_len, rtol, per_trajectory
         out = np.zeros((r1 - r0, 2, nx, ny))
         args = (r0, r1, off, t, case, valve, x, init_x, init_v, t0, t_end, lo, hi, cx, cy, ex,
                 ey, cases, manifold, bool(want_len), rtol, QUAD_ATOL, out, outside, err)
-        exact_intensity_kernel(*args, n_generic)
+        common = args[2:-3]  # off ... atol: the same for every trajectory
+
+        def one_trajectory(r, out=out, r0=r0):
+            exact_intensity_kernel(r, r + 1, *common, out[r - r0:r - r0 + 1], outside, err,
+                                   n_generic)
+
+        # One trajectory per call, on the kernel threads (kernels/threads.py); each call
+        # writes only its trajectory's rows, so the grids do not depend on the threads.
+        for_each_trajectory(one_trajectory, range(r0, r1))
         if n_generic[r0:r1].any():
             exact_generic_kernel(*args)
         if per_trajectory:

@@ -15,7 +15,7 @@ and its generic fallback, the sample-counting estimator) are described in the do
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .flows import open_critical, pressure, rate, temp
 from .layout import (CASE_A, CASE_B, CASE_F, CASE_G, CASE_K, CASE_M, MANIFOLD_ALPHA,
@@ -613,7 +613,7 @@ def _pinf(V, cases, alpha, beta):
     return p / alpha
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True, nogil=True)
 def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, init_v, t0,
                            t_end, t_lo, t_hi, cx, cy, ex, ey, cases, manifold, want_len,
                            rtol, atol, out, outside, err, n_generic):
@@ -625,12 +625,14 @@ def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, i
     event (t_end after the last). Only the part inside [t_lo, t_hi] (s) counts. ev_case is
     0-based. cx, cy: the plane's coordinates; ex, ey: its cell edges; cases, manifold: the
     plant (:mod:`refsync.kernels.layout`). Segments whose exponential form is ill-conditioned
-    are skipped and counted in n_generic[r], for :func:`exact_generic_kernel`.
+    are skipped and counted in n_generic[r], for :func:`exact_generic_kernel`. ``nogil``:
+    the caller runs trajectories on several threads (:mod:`refsync.kernels.threads`; a
+    ``prange`` loop here cost 2.6 s of cold compilation).
     """
     N = init_x.shape[1] - 1
     alpha = manifold[MANIFOLD_ALPHA]
     beta = manifold[MANIFOLD_BETA]
-    for rr in prange(r1 - r0):
+    for rr in range(r1 - r0):
         r = r0 + rr
         V = init_v[r].copy()
         X0 = init_x[r].copy()
