@@ -2,6 +2,8 @@
 on the threads asked for, and a failing call raised in the caller."""
 import threading
 
+import numpy as np
+
 import pytest
 
 from refsync.kernels.threads import for_each_trajectory
@@ -39,3 +41,36 @@ def test_an_exception_in_a_call_is_raised_and_stops_the_others():
     with pytest.raises(ValueError, match="trajectory 2"):
         for_each_trajectory(run_one, range(1000), 2)
     assert len(ran) < 1000
+
+
+def _queue_run(plant, noise, monkeypatch, variant):
+    from refsync import simulation as S
+    from refsync.kernels import queue as Q
+    monkeypatch.setattr(S, "KERNEL", "auto")
+    if variant is not None:
+        monkeypatch.setattr(Q, "uses_distance_norack", lambda options, stages: variant)
+    return S.simulate(plant, 3e4, [[0.0, 2.5, 0.068]], noise=noise, n=3, seed=12, threads=2,
+                      progress=False)
+
+
+def test_the_distance_norack_variant_gives_the_full_kernels_bits(monkeypatch):
+    """run_one_queue_distance_norack (the queue kernel compiled without the time clock and
+    the rack) gives the same events, bit for bit, as run_one_queue."""
+    import refsync
+    from refsync.kernels import queue as Q
+    plant = refsync.preset("paper")
+    noise = refsync.NoiseSpec(0.1)
+    assert Q.uses_distance_norack(np.array([0, 0, 1, 1]), np.zeros((1, 2)))
+    lean = _queue_run(plant, noise, monkeypatch, None)
+    full = _queue_run(plant, noise, monkeypatch, False)
+    assert len(lean.events) > 100
+    assert lean.events.equals(full.events)
+
+
+def test_the_variants_stubs_raise_if_reached(monkeypatch):
+    """Forced onto a time-clock run, the variant raises instead of computing nonsense."""
+    import refsync
+    from refsync.kernels import queue as Q
+    plant = refsync.preset("paper")
+    with pytest.raises(AssertionError, match=Q.LEFT_OUT):
+        _queue_run(plant, refsync.NoiseSpec(0.1, clock="time"), monkeypatch, True)

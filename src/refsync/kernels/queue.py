@@ -50,6 +50,7 @@ overshoot time (both independent of P: closed forms); a free time that has moved
 valve opened meanwhile) is met by deferring again when it comes.
 """
 import math
+import types
 
 import numpy as np
 from numba import njit
@@ -711,19 +712,108 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         counts[r, CNT_STATUS] = FINISHED
 
 
+# --- A variant without the time clock and the rack, for a quick first run -------------------
+# numba compiles every helper a kernel can call, reached or not: for run_one_queue that
+# includes the time clock's integrated hazard (kernels/hazard.py) and the rack's modes
+# (kernels/rack.py), a third of its cold compilation. The variant below is the same Python
+# function (the same body, no copy of its source) compiled with those helpers replaced by
+# stubs that raise if they are ever called; run_ensemble_queue takes it for runs that cannot
+# reach them (distance clock or no noise, no rack), as the Quickstart's. Its results are those
+# of run_one_queue bit for bit (tests/test_kernel_threads.py).
+
+LEFT_OUT = "a path left out of the kernel variant run_one_queue_distance_norack was reached"
+
+
+@njit(cache=True)
+def _left_out(x):
+    """Raise: a stub of the variant was called (the dispatch in run_ensemble_queue is wrong).
+    The condition holds for every x (NaN included) but is decided at run time, so the stubs
+    keep their return types."""
+    if x == x or x != x:
+        raise AssertionError(LEFT_OUT)
+
+
+@njit(cache=True)
+def _stub_clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+                          alpha, s_cap):
+    _left_out(s_cap)
+    return s_cap, s_cap, s_cap, s_cap
+
+
+@njit(cache=True)
+def _stub_closed_time(T0, a, b, T_u, eps, s):
+    _left_out(T0)
+    return T0
+
+
+@njit(cache=True)
+def _stub_hazard_cum(row, s):
+    _left_out(s)
+    return s
+
+
+@njit(cache=True)
+def _stub_rack_next(stages, K, timer, A, B, alpha, p_on, p_off, min_step):
+    _left_out(A)
+    return A, 1
+
+
+@njit(cache=True)
+def _stub_open_cross_lin(T0, k, g, f, P0, c, L, direction, s_lo):
+    _left_out(T0)
+    return T0
+
+
+@njit(cache=True)
+def _stub_temp_open_lin(T0, k, g, f, P0, c, s):
+    _left_out(T0)
+    return T0
+
+
+def _variant(fn, name, replace, doc):
+    """The Python function ``fn`` (same code) with the module globals in ``replace`` swapped,
+    compiled as ``name`` (numba caches it under that name, apart from ``fn``)."""
+    globals_ = dict(fn.__globals__)
+    globals_.update(replace)
+    py = types.FunctionType(fn.__code__, globals_, name, fn.__defaults__, fn.__closure__)
+    py.__qualname__ = name
+    py.__module__ = fn.__module__
+    py.__doc__ = doc
+    return njit(cache=True, nogil=True)(py)
+
+
+run_one_queue_distance_norack = _variant(
+    run_one_queue.py_func, "run_one_queue_distance_norack",
+    {"clock_candidate": _stub_clock_candidate, "closed_time_switch": _stub_closed_time,
+     "closed_time_lam": _stub_closed_time, "hazard_cum": _stub_hazard_cum,
+     "rack_next": _stub_rack_next, "open_cross_lin": _stub_open_cross_lin,
+     "temp_open_lin": _stub_temp_open_lin},
+    "run_one_queue without the time clock's hazard and the rack's modes (stubs that raise): "
+    "for options[OPT_CLOCK] != CLOCK_TIME and one stage row.")
+
+
+def uses_distance_norack(options, stages) -> bool:
+    """Whether a run can take :data:`run_one_queue_distance_norack`: not the time clock (its
+    hazard is left out) and no rack (one stage row: the rack's modes are left out)."""
+    return int(options[OPT_CLOCK]) != CLOCK_TIME and stages.shape[0] == 1
+
+
 def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x, valve,
                        clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
                        sm_count, qstats, threads=None):
-    """Advance every running trajectory to t_stop (s) with :func:`run_one_queue`, on
+    """Advance every running trajectory to t_stop (s) with :func:`run_one_queue` (or its
+    variant without the time clock and the rack, where the run cannot reach them), on
     ``threads`` threads (default numba's setting; :mod:`refsync.kernels.threads`). Plain
     Python: a compiled ``prange`` wrapper cost 10 s of cold compilation."""
     status = counts[:, CNT_STATUS]
     rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
     status[rows] = RUNNING
+    run_one = run_one_queue_distance_norack if uses_distance_norack(options, stages) \
+        else run_one_queue
     t_stop = float(t_stop)
     args = (t_stop, times, options, cs, stages, control, group, kg, x, valve, clock_state,
             counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, qstats)
-    for_each_trajectory(lambda r: run_one_queue(r, *args), rows, threads)
+    for_each_trajectory(lambda r: run_one(r, *args), rows, threads)
 
 
 def k_groups(k):
