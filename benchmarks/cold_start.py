@@ -9,6 +9,8 @@ alternated ``--repeats`` times, each cold run with its own new folder.
     python benchmarks/cold_start.py                  # refsync reproduce --quick, 2 repeats
     python benchmarks/cold_start.py --full           # refsync reproduce (the Quickstart)
     python benchmarks/cold_start.py --profile        # compile seconds per function (quick)
+    python benchmarks/cold_start.py --kernel         # cold compile of the simulation kernel
+                                                     # (and the exact intensity), CPU s
 
 ``--profile`` runs the command in this process with an empty cache and numba's event API
 (``numba.core.event``: one ``numba:compile`` event per compiled signature, nested for
@@ -105,14 +107,62 @@ def profile(full: bool) -> dict:
             "compile_cpu_s": sum(r["own_compile_cpu_s"] for r in rows), "functions": rows}
 
 
+def kernel_compile(intensity: bool = True) -> dict:
+    """CPU and wall seconds of the cold compilation of what a short distance-clock simulate
+    (preset paper, eps 0.1, 1 thread) and then the exact curve intensity compile, in this
+    process with an empty cache, and the CPU seconds of numba's two costliest compiler
+    passes (own time: type inference, and native lowering, which includes LLVM)."""
+    import collections
+    os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp()
+    from numba.core import compiler_machinery as machinery
+    own = collections.Counter()
+    stack = []
+    run_pass = machinery.PassManager._runPass
+
+    def timed_pass(self, index, pss, state):
+        stack.append(0.0)
+        start = time.thread_time()
+        try:
+            return run_pass(self, index, pss, state)
+        finally:
+            spent = time.thread_time() - start
+            own[pss.name()] += spent - stack.pop()
+            if stack:
+                stack[-1] += spent
+
+    machinery.PassManager._runPass = timed_pass
+    import refsync
+    from refsync import simulation
+    plant = refsync.preset("paper")
+    res = {}
+    cpu, wall = time.process_time(), time.perf_counter()
+    run = simulation.simulate(plant, 50.0, [[0.0, 2.5, 0.068]], noise=refsync.NoiseSpec(0.1),
+                              n=2, seed=1, threads=1, progress=False)
+    res["simulate"] = {"cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - wall}
+    if intensity:
+        from refsync.analysis.intensity import curve_intensity
+        cpu, wall = time.process_time(), time.perf_counter()
+        curve_intensity(run, ("T_1", "T_2"), bins=10, plant=plant)
+        res["intensity"] = {"cpu_s": time.process_time() - cpu,
+                            "wall_s": time.perf_counter() - wall}
+    res["passes_cpu_s"] = {k: round(v, 2) for k, v in own.most_common(4)}
+    res["load_average"] = os.getloadavg()[0]
+    return res
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--full", action="store_true", help="refsync reproduce without --quick")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--top", type=int, default=40, help="--profile: functions listed")
+    ap.add_argument("--kernel", action="store_true",
+                    help="cold compile of the simulation kernel and the exact intensity only")
     ap.add_argument("--cmd", default=None, help="another command line to time cold and warm")
     args = ap.parse_args()
+    if args.kernel:
+        print(json.dumps(kernel_compile(), indent=1))
+        return
     if args.profile:
         res = profile(args.full)
         print(f"{res['command']}: wall {res['wall_s']:.1f} s (cold; CPU {res['cpu_s']:.1f} s),"

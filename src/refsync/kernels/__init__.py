@@ -14,7 +14,12 @@ kernel and wrap its output arrays in result objects. Modules:
 ``ensemble``
     The dense simulation kernel (exact and sampled methods, switching noise, every clock).
 ``queue``, ``heap``
-    The event-queue simulation kernel (cost per event independent of N) and its binary heaps.
+    The event-queue simulation kernel (cost per event independent of N) and its binary heaps;
+    ``queue.run_one_queue_distance_norack`` is the same kernel compiled without the time
+    clock and the rack, for a quicker first compile where a run cannot reach them.
+``threads``
+    Trajectories on several cores: the per-trajectory ``nogil`` kernels called from Python
+    threads (no ``prange`` wrappers: they cost as much cold compilation as the kernel).
 ``rng``
     xoshiro256** streams, one uint64[4] state per trajectory.
 ``hazard``
