@@ -9,11 +9,15 @@ alternated ``--repeats`` times, each cold run with its own new folder.
     python benchmarks/cold_start.py                  # refsync reproduce --quick, 2 repeats
     python benchmarks/cold_start.py --full           # refsync reproduce (the Quickstart)
     python benchmarks/cold_start.py --profile        # compile seconds per function (quick)
+    python benchmarks/cold_start.py --kernel         # cold compile of the simulation kernel
+                                                     # (and the exact intensity), CPU s
 
 ``--profile`` runs the command in this process with an empty cache and numba's event API
 (``numba.core.event``: one ``numba:compile`` event per compiled signature, nested for
 functions compiled while compiling a caller), and prints each function's own compile time
-(its event's duration less the nested ones) and the import time of refsync's modules.
+(its event's duration less the nested ones, in CPU seconds of the compiling thread, which
+depend less on the load of a shared machine than wall seconds, and in wall seconds) and the
+import time of refsync's modules. ``--full`` with ``--profile`` profiles the Quickstart.
 """
 from __future__ import annotations
 
@@ -68,19 +72,22 @@ def profile(full: bool) -> dict:
             self.stack = []
 
         def on_start(self, ev):
-            self.stack.append([time.perf_counter(), 0.0])
+            self.stack.append([time.perf_counter(), time.thread_time(), 0.0, 0.0])
 
         def on_end(self, ev):
-            start, nested = self.stack.pop()
+            start, start_cpu, nested, nested_cpu = self.stack.pop()
             total = time.perf_counter() - start
+            total_cpu = time.thread_time() - start_cpu
             if self.stack:
-                self.stack[-1][1] += total
+                self.stack[-1][2] += total
+                self.stack[-1][3] += total_cpu
             disp = ev.data["dispatcher"]
             name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}"
-            spans.append((name, total - nested, total))
+            spans.append((name, total - nested, total_cpu - nested_cpu))
 
     listener = Listener()
     started = time.perf_counter()
+    started_cpu = time.process_time()
     with event.install_listener("numba:compile", listener):
         try:
             main(command(full, str(Path(tmp) / "out"))[1:])
@@ -88,15 +95,59 @@ def profile(full: bool) -> dict:
             if stop.code not in (0, None):
                 raise
     wall = time.perf_counter() - started
+    cpu = time.process_time() - started_cpu
     per = {}
-    for name, own, _ in spans:
-        n, s = per.get(name, (0, 0.0))
-        per[name] = (n + 1, s + own)
-    rows = sorted(({"function": k, "signatures": n, "own_compile_s": s}
-                   for k, (n, s) in per.items()), key=lambda r: -r["own_compile_s"])
+    for name, own, own_cpu in spans:
+        n, s, c = per.get(name, (0, 0.0, 0.0))
+        per[name] = (n + 1, s + own, c + own_cpu)
+    rows = sorted(({"function": k, "signatures": n, "own_compile_s": s, "own_compile_cpu_s": c}
+                   for k, (n, s, c) in per.items()), key=lambda r: -r["own_compile_cpu_s"])
     return {"command": " ".join(command(full, "DIR")), "import_refsync_s": import_s,
-            "wall_s": wall, "compile_s": sum(r["own_compile_s"] for r in rows),
-            "functions": rows}
+            "wall_s": wall, "cpu_s": cpu, "compile_s": sum(r["own_compile_s"] for r in rows),
+            "compile_cpu_s": sum(r["own_compile_cpu_s"] for r in rows), "functions": rows}
+
+
+def kernel_compile(intensity: bool = True) -> dict:
+    """CPU and wall seconds of the cold compilation of what a short distance-clock simulate
+    (preset paper, eps 0.1, 1 thread) and then the exact curve intensity compile, in this
+    process with an empty cache, and the CPU seconds of numba's two costliest compiler
+    passes (own time: type inference, and native lowering, which includes LLVM)."""
+    import collections
+    os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp()
+    from numba.core import compiler_machinery as machinery
+    own = collections.Counter()
+    stack = []
+    run_pass = machinery.PassManager._runPass
+
+    def timed_pass(self, index, pss, state):
+        stack.append(0.0)
+        start = time.thread_time()
+        try:
+            return run_pass(self, index, pss, state)
+        finally:
+            spent = time.thread_time() - start
+            own[pss.name()] += spent - stack.pop()
+            if stack:
+                stack[-1] += spent
+
+    machinery.PassManager._runPass = timed_pass
+    import refsync
+    from refsync import simulation
+    plant = refsync.preset("paper")
+    res = {}
+    cpu, wall = time.process_time(), time.perf_counter()
+    run = simulation.simulate(plant, 50.0, [[0.0, 2.5, 0.068]], noise=refsync.NoiseSpec(0.1),
+                              n=2, seed=1, threads=1, progress=False)
+    res["simulate"] = {"cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - wall}
+    if intensity:
+        from refsync.analysis.intensity import curve_intensity
+        cpu, wall = time.process_time(), time.perf_counter()
+        curve_intensity(run, ("T_1", "T_2"), bins=10, plant=plant)
+        res["intensity"] = {"cpu_s": time.process_time() - cpu,
+                            "wall_s": time.perf_counter() - wall}
+    res["passes_cpu_s"] = {k: round(v, 2) for k, v in own.most_common(4)}
+    res["load_average"] = os.getloadavg()[0]
+    return res
 
 
 def main():
@@ -104,14 +155,23 @@ def main():
     ap.add_argument("--full", action="store_true", help="refsync reproduce without --quick")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--top", type=int, default=40, help="--profile: functions listed")
+    ap.add_argument("--kernel", action="store_true",
+                    help="cold compile of the simulation kernel and the exact intensity only")
     ap.add_argument("--cmd", default=None, help="another command line to time cold and warm")
     args = ap.parse_args()
+    if args.kernel:
+        print(json.dumps(kernel_compile(), indent=1))
+        return
     if args.profile:
         res = profile(args.full)
-        print(f"{res['command']}: wall {res['wall_s']:.1f} s (cold), compile {res['compile_s']:.1f}"
-              f" s, import refsync {res['import_refsync_s']:.1f} s")
-        for r in res["functions"]:
-            print(f"  {r['own_compile_s']:7.2f} s  {r['signatures']} sig  {r['function']}")
+        print(f"{res['command']}: wall {res['wall_s']:.1f} s (cold; CPU {res['cpu_s']:.1f} s),"
+              f" compile {res['compile_s']:.1f} s (CPU {res['compile_cpu_s']:.1f} s),"
+              f" import refsync {res['import_refsync_s']:.1f} s; per function: own compile"
+              " CPU s (wall s), signatures")
+        for r in res["functions"][:args.top]:
+            print(f"  {r['own_compile_cpu_s']:7.2f} ({r['own_compile_s']:6.2f})  {r['signatures']:2d}"
+                  f"  {r['function']}")
         return
     res = cold_warm(args.full, args.repeats, args.cmd.split() if args.cmd else None)
     print(json.dumps(res, indent=1))

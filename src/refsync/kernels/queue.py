@@ -50,9 +50,10 @@ overshoot time (both independent of P: closed forms); a free time that has moved
 valve opened meanwhile) is met by deferring again when it comes.
 """
 import math
+import types
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
@@ -72,6 +73,7 @@ from .hazard import HZ_COLS, clock_candidate, closed_time_lam, closed_time_switc
 from .heap import heap_pop, heap_push, heapify
 from .rng import uniform01
 from .summaries import fold_event, fold_room, fold_stage_change
+from .threads import for_each_trajectory
 
 INF = math.inf
 # Lower bounds are lowered by this much (absolute s, and relative to s and |t|) so that
@@ -164,7 +166,7 @@ def _lock_defer(q, T, t_now, tc, free, over, a, b, Tu, wait):
     return min(s_over, s_free)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
                   clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
                   sm_count, qstats, fold):
@@ -726,21 +728,108 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         counts[r, CNT_STATUS] = FINISHED
 
 
-@njit(cache=True, parallel=True)
+# --- A variant without the time clock and the rack, for a quick first run -------------------
+# numba compiles every helper a kernel can call, reached or not: for run_one_queue that
+# includes the time clock's integrated hazard (kernels/hazard.py) and the rack's modes
+# (kernels/rack.py), a third of its cold compilation. The variant below is the same Python
+# function (the same body, no copy of its source) compiled with those helpers replaced by
+# stubs that raise if they are ever called; run_ensemble_queue takes it for runs that cannot
+# reach them (distance clock or no noise, no rack), as the Quickstart's. Its results are those
+# of run_one_queue bit for bit (tests/test_kernel_threads.py).
+
+LEFT_OUT = "a path left out of the kernel variant run_one_queue_distance_norack was reached"
+
+
+@njit(cache=True)
+def _left_out(x):
+    """Raise: a stub of the variant was called (the dispatch in run_ensemble_queue is wrong).
+    The condition holds for every x (NaN included) but is decided at run time, so the stubs
+    keep their return types."""
+    if x == x or x != x:
+        raise AssertionError(LEFT_OUT)
+
+
+@njit(cache=True)
+def _stub_clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B,
+                          alpha, s_cap):
+    _left_out(s_cap)
+    return s_cap, s_cap, s_cap, s_cap
+
+
+@njit(cache=True)
+def _stub_closed_time(T0, a, b, T_u, eps, s):
+    _left_out(T0)
+    return T0
+
+
+@njit(cache=True)
+def _stub_hazard_cum(row, s):
+    _left_out(s)
+    return s
+
+
+@njit(cache=True)
+def _stub_rack_next(stages, K, timer, A, B, alpha, p_on, p_off, min_step):
+    _left_out(A)
+    return A, 1
+
+
+@njit(cache=True)
+def _stub_open_cross_lin(T0, k, g, f, P0, c, L, direction, s_lo):
+    _left_out(T0)
+    return T0
+
+
+@njit(cache=True)
+def _stub_temp_open_lin(T0, k, g, f, P0, c, s):
+    _left_out(T0)
+    return T0
+
+
+def _variant(fn, name, replace, doc):
+    """The Python function ``fn`` (same code) with the module globals in ``replace`` swapped,
+    compiled as ``name`` (numba caches it under that name, apart from ``fn``)."""
+    globals_ = dict(fn.__globals__)
+    globals_.update(replace)
+    py = types.FunctionType(fn.__code__, globals_, name, fn.__defaults__, fn.__closure__)
+    py.__qualname__ = name
+    py.__module__ = fn.__module__
+    py.__doc__ = doc
+    return njit(cache=True, nogil=True)(py)
+
+
+run_one_queue_distance_norack = _variant(
+    run_one_queue.py_func, "run_one_queue_distance_norack",
+    {"clock_candidate": _stub_clock_candidate, "closed_time_switch": _stub_closed_time,
+     "closed_time_lam": _stub_closed_time, "hazard_cum": _stub_hazard_cum,
+     "rack_next": _stub_rack_next, "open_cross_lin": _stub_open_cross_lin,
+     "temp_open_lin": _stub_temp_open_lin},
+    "run_one_queue without the time clock's hazard and the rack's modes (stubs that raise): "
+    "for options[OPT_CLOCK] != CLOCK_TIME and one stage row.")
+
+
+def uses_distance_norack(options, stages) -> bool:
+    """Whether a run can take :data:`run_one_queue_distance_norack`: not the time clock (its
+    hazard is left out) and no rack (one stage row: the rack's modes are left out)."""
+    return int(options[OPT_CLOCK]) != CLOCK_TIME and stages.shape[0] == 1
+
+
 def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x, valve,
                        clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                       sm_count, qstats, fold):
-    """Advance every running trajectory to t_stop with :func:`run_one_queue`."""
-    n = x.shape[0]
-    for r in prange(n):
-        if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
-            continue
-        counts[r, CNT_STATUS] = RUNNING
-        # np.int64(r): prange's index is unsigned in the loop body, and run_one_queue would be
-        # compiled a second time for it (-37 % cold compile, benchmarks/cold_start.py --profile).
-        run_one_queue(np.int64(r), t_stop, times, options, cs, stages, control, group, kg, x,
-                      valve, clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                      sm_count, qstats, fold)
+                       sm_count, qstats, fold, threads=None):
+    """Advance every running trajectory to t_stop (s) with :func:`run_one_queue` (or its
+    variant without the time clock and the rack, where the run cannot reach them), on
+    ``threads`` threads (default numba's setting; :mod:`refsync.kernels.threads`). Plain
+    Python: a compiled ``prange`` wrapper cost 10 s of cold compilation."""
+    status = counts[:, CNT_STATUS]
+    rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
+    status[rows] = RUNNING
+    run_one = run_one_queue_distance_norack if uses_distance_norack(options, stages) \
+        else run_one_queue
+    t_stop = float(t_stop)
+    args = (t_stop, times, options, cs, stages, control, group, kg, x, valve, clock_state,
+            counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, qstats, fold)
+    for_each_trajectory(lambda r: run_one(r, *args), rows, threads)
 
 
 def k_groups(k):

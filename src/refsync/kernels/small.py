@@ -43,7 +43,7 @@ import math
 import types
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from . import flows
 
@@ -56,6 +56,7 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      OPT_FOLD, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0,
                      RUN_T_END, STAGE_ALPHA, STAGE_BETA)
 from .summaries import fold_event, fold_room
+from .threads import for_each_trajectory
 
 INF = math.inf
 
@@ -110,7 +111,7 @@ def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L):
 
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
 # division by zero would be a bug either way; the results are the same).
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
                   counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold):
     """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is
@@ -323,17 +324,15 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         counts[r, CNT_STATUS] = FINISHED
 
 
-@njit(cache=True, parallel=True)
 def run_ensemble_small(t_stop, times, options, cs, stages, control, x, valve, clock_state,
-                       counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold):
-    """Advance every running trajectory to t_stop with :func:`run_one_small`."""
-    n = x.shape[0]
-    for r in prange(n):
-        if counts[r, CNT_STATUS] == FINISHED or counts[r, CNT_STATUS] == ZENO:
-            continue
-        counts[r, CNT_STATUS] = RUNNING
-        # np.int64(r): prange's index is unsigned in the loop body, and the callee would be
-        # compiled a second time for it (benchmarks/cold_start.py --profile).
-        run_one_small(np.int64(r), t_stop, times, options, cs, stages, control, x, valve,
-                      clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                      sm_count, fold)
+                       counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold,
+                       threads=None):
+    """Advance every running trajectory to t_stop (s) with :func:`run_one_small`, on
+    ``threads`` threads (default numba's setting; :mod:`refsync.kernels.threads`)."""
+    status = counts[:, CNT_STATUS]
+    rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
+    status[rows] = RUNNING
+    t_stop = float(t_stop)
+    args = (t_stop, times, options, cs, stages, control, x, valve, clock_state, counts, noise,
+            rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold)
+    for_each_trajectory(lambda r: run_one_small(r, *args), rows, threads)
