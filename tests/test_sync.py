@@ -201,3 +201,38 @@ def test_peak_levels_more_cases_and_physical(physical):
     assert lv4.single < lv4.threshold < lv4.sync
     with pytest.raises(InputError):
         peak_levels(refsync.preset("paper", 1))
+
+
+def test_peak_levels_with_a_compressor_rack():
+    """With a rack the stages follow P, so a lone case's peak is far above what the fixed
+    full-capacity manifold gives: ``single`` is the alternating run's observed single peak.
+    For the store preset (8 cases, 4 stages) the classification then tells the regimes apart;
+    for the physical pair on a 4-stage rack lone peaks reach the threshold, and the levels
+    say so."""
+    from refsync.analysis.levels import _staggered_start
+    from refsync.analysis.prevalence import default_start
+    from refsync.model.compressor import Compressor
+    store = refsync.preset("store")
+    levels = peak_levels(store)
+    assert levels.single == levels.single_observed and levels.sync > levels.single
+    assert any("compressor rack" in note for note in levels.notes)
+    assert not any("above the threshold" in note for note in levels.notes)
+    # The deterministic staggered start: its lone-case episodes are desynchronized ...
+    run = refsync.simulate(store, 12 * levels.period_s, [_staggered_start(store)],
+                           progress=False)
+    ep = cooling_episodes(run.events, store.n_cases, init_valves=run.init_valves)
+    lone = ep[ep["complete"] & (ep["n_opened"] == 1) & (ep["start_s"] > 2 * levels.period_s)]
+    assert len(lone) >= 5 and not levels.is_synchronized(lone["peak_P"]).any()
+    # ... and the synchronized start's episodes synchronized.
+    init, _ = default_start(store)
+    run = refsync.simulate(store, 20 * levels.period_s, [init], progress=False)
+    ep = cooling_episodes(run.events, store.n_cases, init_valves=run.init_valves)
+    ep = ep[ep["complete"] & (ep["start_s"] > 2 * levels.period_s)]
+    assert len(ep) >= 10 and levels.is_synchronized(ep["peak_P"]).all()
+
+    rack = Compressor(stages=4, alpha_stage=0.07 * 4.6 / 23, beta_0=0.2 / 23,
+                      beta_stage=-0.07 * 0.4 / 23, p_on=1.0, p_off=0.6, min_step_s=30,
+                      start_stages=4)
+    pair = peak_levels(refsync.preset("physical").replace(compressor=rack))
+    assert pair.single > max(pair.single_by_case) + 0.5  # not the fixed manifold's 0.84 bar
+    assert any("above the threshold" in note for note in pair.notes)

@@ -30,7 +30,15 @@ Two peak levels tell a synchronized episode from a desynchronized one:
        switchings (dP/dt = -alpha P + beta + m), so it is max(p_in, P at the closing).
 
     ``single`` is the mean over the cases of these peaks (they are equal for identical
-    cases). Paper preset: p_in = 0.0862 bar, single = 9.6863 bar (the paper says "about 10");
+    cases). **With a compressor rack** the controller starts and stops stages as P moves, so
+    a case cooling alone does not follow the fixed-capacity manifold of step 2; ``single`` is
+    then the mean steady single peak of the alternating run itself (``single_observed``,
+    which runs the plant with its rack), and step 2 only gives ``single_by_case`` and the
+    ladder below (both on the full-capacity manifold; ``notes`` says so). Without an
+    alternating run (``p_in_method`` the fallback) step 2 stands, with a note. Where the
+    controller lets a lone case's peak reach the threshold (the physical pair on a 4-stage
+    rack: lone peaks 1.85 and 2.10 bar in turn against the synchronized 2.14 bar), ``notes``
+    says the peak measure does not separate the regimes there. Paper preset: p_in = 0.0862 bar, single = 9.6863 bar (the paper says "about 10");
     the deterministic run from (0, 2.5, 0.068) shows steady single peaks of 9.685 and 9.688
     bar in turn (mean 9.6863 bar, reported as ``single_observed``). Physical preset: sync
     1.3906 bar, single 0.7607 bar.
@@ -112,16 +120,18 @@ def _staggered_start(plant: Plant) -> list[float]:
 
 
 def alternating_cut_in(plant: Plant, period_s: float, periods: int = 12, skip: int = 2):
-    """The alternating cut-in pressure (bar), how it was found, and the mean steady single
-    peak (bar) of the deterministic run from the staggered start (see the module docstring)."""
+    """The alternating cut-in pressure (bar), how it was found, and the mean and the largest
+    steady single peak (bar) of the deterministic run from the staggered start (see the module
+    docstring)."""
     from ..simulation import simulate
     from .sync import cooling_episodes
     run = simulate(plant, periods * period_s, [_staggered_start(plant)], progress=False)
     ep = cooling_episodes(run.events, plant.n_cases, init_valves=run.init_valves)
     ep = ep[ep["complete"] & (ep["start_s"] >= skip * period_s) & (ep["n_opened"] == 1)]
     if len(ep) == 0:
-        return plant.beta / plant.alpha, "fallback beta/alpha", float("nan")
-    return float(np.mean(ep["P_start"])), "alternating run", float(np.mean(ep["peak_P"]))
+        return plant.beta / plant.alpha, "fallback beta/alpha", float("nan"), float("nan")
+    return (float(np.mean(ep["P_start"])), "alternating run", float(np.mean(ep["peak_P"])),
+            float(np.max(ep["peak_P"])))
 
 
 def cluster_peak(plant: Plant, cases, p_in: float) -> float:
@@ -163,7 +173,7 @@ def peak_levels(plant: Plant, orbit=None) -> PeakLevels:
         raise InputError(f"plant: {plant.n_cases!r} display case is too few for a synchronization "
                          "measure; allowed: at least 2 cases")
     orbit = orbit if orbit is not None else find_orbit(plant)
-    p_in, how, observed = alternating_cut_in(plant, orbit.period_s)
+    p_in, how, observed, observed_max = alternating_cut_in(plant, orbit.period_s)
     by_case = tuple(cluster_peak(plant, [i], p_in) for i in range(plant.n_cases))
     single = float(np.mean(by_case))
     by_count = {1: single}
@@ -171,6 +181,22 @@ def peak_levels(plant: Plant, orbit=None) -> PeakLevels:
         by_count[k] = cluster_peak(plant, list(range(k)), p_in)
     sync = float(orbit.peak_pressure)
     notes = []
+    if plant.compressor is not None:
+        # The rack's stages follow P: a lone case's peak is the one the alternating run shows
+        # (on the fixed full-capacity manifold it would be far lower: 0.84 against 1.95 bar
+        # for the physical pair on the 4-stage rack of tests/test_pin_rack.py).
+        if np.isfinite(observed):
+            single = float(observed)
+            notes.append("compressor rack: single is the alternating run's observed single "
+                         "peak; single_by_case and by_count are on the full-capacity manifold")
+            if sync > single and observed_max >= 0.5 * (sync + single):
+                notes.append(f"compressor rack: lone-case peaks reach {observed_max:.4g} bar, "
+                             "above the threshold: the peak classification counts some "
+                             "desynchronized episodes as synchronized for this plant; prefer "
+                             "an orbit-free measure (chi, coincidence)")
+        else:
+            notes.append("compressor rack without an alternating run: single is computed on "
+                         "the full-capacity manifold and may be too low")
     if not sync > single:
         notes.append("the synchronized peak is not above the single-case peak: the peak "
                      "classification does not separate the regimes for this plant")
