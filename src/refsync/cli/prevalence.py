@@ -106,6 +106,8 @@ def _table(results, plot_path):
     if lv:
         click.echo(f"  peak levels: sync {lv['sync']:.4f} bar, single {lv['single']:.4f} bar "
                    f"(threshold {lv['threshold']:.4f} bar)")
+        for note in lv.get("notes", []):  # e.g. a plant where the peaks do not separate
+            click.echo(f"  note: {note}")
     units = METRIC_UNITS.get(r0.metric, "")
     name = "f" if not units else f"f ({units})"
     dwell = f" {'sync dwell':>11} {'desync dwell':>13}" if lv else ""
