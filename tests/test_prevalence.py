@@ -195,3 +195,21 @@ def test_cli_bad_input_one_line_exit_2(args, word, capsys):
     err = capsys.readouterr().err
     assert e.value.code == 2
     assert err.count("\n") == 1 and word in err and "Traceback" not in err
+
+
+def test_cli_prints_the_peak_levels_notes(tmp_path):
+    """A rack plant whose lone-case peaks reach the threshold: the table says so under the
+    peak levels (analysis/levels.py), so the user knows to prefer chi."""
+    from click.testing import CliRunner
+    from refsync.cli.main import cli
+    config = tmp_path / "rack-pair.toml"
+    config.write_text('preset = "physical"\n[compressor]\nstages = 4\nalpha_stage = 0.014\n'
+                      'beta_0 = 0.008695652173913044\nbeta_stage = -0.0012173913043478262\n'
+                      'p_on = 1.0\np_off = 0.6\nmin_step_s = 30\n')
+    res = CliRunner().invoke(cli, ["prevalence", "--config", str(config), "--epsilon", "0",
+                                   "--n", "2", "--t-end", "5e3"])
+    assert res.exit_code == 0, res.output
+    notes = [line for line in res.output.splitlines() if line.startswith("  note: ")]
+    assert any("above the threshold" in line and "chi" in line for line in notes)
+    res = CliRunner().invoke(cli, ["prevalence", "--epsilon", "0", "--n", "2", "--t-end", "5e3"])
+    assert res.exit_code == 0 and "note:" not in res.output  # the paper preset has none
