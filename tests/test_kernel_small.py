@@ -26,8 +26,9 @@ from refsync.model.config import plant_from_dict
 from refsync.model.remedies import Remedy
 from refsync.noise.thickening import NoiseSpec
 
-ATOL_T = 1e-9   # s, event times
-ATOL_X = 1e-9   # degrees C / bar, states at events and samples
+# The event-by-event comparison of the event-queue and dense kernels, with its tolerances
+# (1e-9 s and 1e-9 degrees C / bar).
+from test_kernel_large_n import ATOL_T, ATOL_X, assert_same_events  # noqa: E402
 
 
 def run(plant, t_end, init, kernel, monkeypatch, eps=0.0, n=2, seed=11, threads=1, **kw):
@@ -37,19 +38,6 @@ def run(plant, t_end, init, kernel, monkeypatch, eps=0.0, n=2, seed=11, threads=
     want = {"auto": "small", "small": "small", "queue": "queue", "dense": "dense"}[kernel]
     assert S.LAST_KERNEL_STATS["kernel"] == want
     return res
-
-
-def assert_same_events(a, b):
-    ea, eb = a.events, b.events
-    assert len(ea) == len(eb) > 0
-    for col in ("trajectory", "j", "case", "valve"):
-        np.testing.assert_array_equal(ea[col].values, eb[col].values, err_msg=col)
-    np.testing.assert_allclose(ea["t"].values, eb["t"].values, rtol=0, atol=ATOL_T)
-    xcols = [c for c in ea.columns if c.startswith("T_")] + ["P"]
-    np.testing.assert_allclose(ea[xcols].values, eb[xcols].values, rtol=0, atol=ATOL_X)
-    np.testing.assert_array_equal(a.final_valves, b.final_valves)
-    np.testing.assert_allclose(a.final, b.final, rtol=0, atol=ATOL_X)
-    np.testing.assert_array_equal(a.n_jumps, b.n_jumps)
 
 
 def three_kernels(plant, t_end, init, monkeypatch, **kw):

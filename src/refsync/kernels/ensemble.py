@@ -158,6 +158,18 @@ def samples_before(r, t_to, t0, sample_dt, counts):
     return max(0, n_end - counts[r, CNT_KSAMPLE])
 
 
+@njit(cache=True)
+def step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x, sm_count):
+    """The step (s) from t_now, cut short (and the trajectory marked BUFFER_FULL) where the
+    samples it spans do not fit in the sample buffer; and whether it was cut (then the step
+    ends at a sample time, without a switching). Shared by the simulation kernels."""
+    room = sm_x.shape[1] - sm_count[r]
+    if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
+        counts[r, CNT_STATUS] = BUFFER_FULL
+        return t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now, True
+    return step, False
+
+
 @njit(cache=True, nogil=True)
 def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
                   counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count):
@@ -290,11 +302,10 @@ def run_one_exact(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             switching = False
         if sample_dt > 0.0:
             # Stop short of the step if the samples it spans do not fit.
-            room = sm_x.shape[1] - sm_count[r]
-            if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
-                step = t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now
+            step, cut = step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x,
+                                                sm_count)
+            if cut:
                 switching = False
-                counts[r, CNT_STATUS] = BUFFER_FULL
         inclusive = (not switching) and t_now + step >= t_end
         if not _record_samples(r, t_now, t_now + step, inclusive, Tr, Vr, A, B, alpha, cs, t0,
                                sample_dt, counts, sm_x, sm_v, sm_count):

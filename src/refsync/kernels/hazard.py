@@ -491,28 +491,6 @@ def _piece_value(row, base, s):
 
 
 @njit(cache=True)
-def _piece_rate(row, base, s):
-    """w(s) from the piece's representation (derivative of the antiderivative series)."""
-    s_a = row[base + PIECE_SA]
-    s_b = row[base + PIECE_SB]
-    n = int(row[base + PIECE_N])
-    h = 0.5 * (s_b - s_a)
-    t = min(max((2.0 * s - (s_a + s_b)) / (s_b - s_a), -1.0), 1.0)
-    # d/dt sum A_k T_k = sum k A_k U_{k-1}(t): Clenshaw on U.
-    o = base + PIECE_COEF
-    b1 = 0.0
-    b2 = 0.0
-    for k in range(n, 0, -1):
-        b0 = 2.0 * t * b1 - b2 + k * row[o + k]
-        b2 = b1
-        b1 = b0
-    v = b1 / h
-    if row[base + PIECE_SING] != 0.0:
-        v += row[base + PIECE_HF] / max(s_b - s, 1e-300)
-    return v
-
-
-@njit(cache=True)
 def _piece_eval(row, base, s):
     """(Lambda, w, w') of the piece at s (its integral from s_a, and the first two
     derivatives): one Clenshaw recurrence and its two derivatives in t, run together (three

@@ -58,7 +58,7 @@ from numba import njit
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
                        lock_free_time, lock_is_free, lock_record_opening, record_event,
-                       samples_before)
+                       samples_before, step_within_sample_room)
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
                      CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REM_OVER,
@@ -459,12 +459,11 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 need_reset = True
                 continue
         if sample_dt > 0.0:
-            room = sm_x.shape[1] - sm_count[r]
-            if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
-                step = t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now
+            step, cut = step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x,
+                                                sm_count)
+            if cut:
                 switching = False
                 rack_fires = False
-                counts[r, CNT_STATUS] = BUFFER_FULL
         if rack_fires and not switching and (
                 (record_events and ev_count[r] + 1 > ev_cap)
                 or (fold_events and fold_room(r, fold) < 1)):

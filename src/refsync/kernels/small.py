@@ -49,7 +49,8 @@ from . import flows
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
-                       record_event, samples_before)
+                       record_event, samples_before,
+                       step_within_sample_room)
 from .flows import open_cross
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STATUS, NOISE_LEV,
@@ -219,11 +220,10 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             switching = False
         if sample_dt > 0.0:
             # Stop short of the step if the samples it spans do not fit.
-            room = sm_x.shape[1] - sm_count[r]
-            if samples_before(r, t_now + step, t0, sample_dt, counts) > room:
-                step = t0 + (counts[r, CNT_KSAMPLE] + room) * sample_dt - t_now
+            step, cut = step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x,
+                                                sm_count)
+            if cut:
                 switching = False
-                counts[r, CNT_STATUS] = BUFFER_FULL
         tol = max(TIE_ATOL, TIE_RTOL * s_best)
         if switching and step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
             counts[r, CNT_STATUS] = ZENO
