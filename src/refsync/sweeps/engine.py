@@ -14,11 +14,13 @@ Where the chunks run:
 * ``scheduler="tcp://HOST:PORT"``: an existing Dask scheduler (``dask scheduler`` and
   ``dask worker``); every chunk runs the kernel on ``threads`` threads (default 1: the
   workers' threads are the parallelism).
-* by default (``workers`` not given): a ``distributed.LocalCluster(processes=False)`` with one
-  single-threaded worker inside this process, each chunk on ``threads`` kernel threads
-  (default all cores). The worker shares this process's imports and loaded numba kernels
-  (a worker process pays about 2 s of them again, docs/performance.md); on Ctrl-C its running
-  chunk is abandoned, not waited for;
+* by default (``workers`` not given): threads of this process, without Dask
+  (:class:`ChunkThreads`): cores // ``threads`` of them (default one per core, each chunk on
+  one kernel thread), each running the next chunk not yet taken, while this thread writes
+  the results. They share this process's imports and loaded numba kernels (a worker process
+  pays about 2 s of them again, docs/performance.md), nothing is imported for Dask, and one
+  chunk's Python (setting up, reducing) overlaps the other chunks' kernels; on Ctrl-C their
+  running chunks are abandoned, not waited for;
 * ``workers`` > 1: a ``distributed.LocalCluster`` of that many single-threaded worker
   processes on 127.0.0.1, each chunk on ``threads`` kernel threads (default cores // workers);
 * ``workers=1``, or a single chunk left to run: in this process without Dask, on ``threads``
@@ -36,8 +38,10 @@ import json
 import logging
 import math
 import os
+import queue
 import socket
 import sys
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -64,13 +68,34 @@ class SweepError(SimulationError):
 
 
 # -- the work of one chunk (runs on a worker) --------------------------------------------------
-@functools.lru_cache(maxsize=64)
+_REFERENCES_LOCK = threading.Lock()
+
+
 def _references(plant, metric: str):
     """Orbit, peak levels and overlap reference of a plant (None where it has none, for the
     orbit-free metrics): computed once per worker process (they cost ~0.1 s, far more than a
-    small chunk's simulation)."""
+    small chunk's simulation); under a lock, so that chunk threads starting together compute
+    them once."""
+    with _REFERENCES_LOCK:
+        return _cached_references(plant, metric)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_references(plant, metric: str):
     from ..analysis.prevalence import reference_context
     return reference_context(plant, metric)
+
+
+def _dask_worker() -> str | None:
+    """The address of the Dask worker running this chunk, None outside one (distributed is
+    not imported for the question: the in-process chunk threads never load it)."""
+    if "distributed" not in sys.modules:
+        return None
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
 
 
 def _kernel_threads(threads):
@@ -100,12 +125,7 @@ def run_chunk(job: dict) -> dict:
                               confidence=CONFIDENCE, orbit=orbit, levels=levels,
                               overlap_reference=ref)
     dw = res.dwell_times
-    worker = None
-    try:
-        from distributed import get_worker
-        worker = get_worker().address
-    except (ImportError, ValueError):
-        pass
+    worker = _dask_worker()
     return {
         "name": job["name"], "task_id": job["task_id"], "coords": job["coords"],
         "start": job["start"], "stop": job["stop"], "seed": job["seed"],
@@ -285,6 +305,34 @@ class SweepResult:
         from ..plots.sweep import plot_sweep
         return plot_sweep(self, **kwargs)
 
+    def summary_layout(self):
+        """What :meth:`summary_dataset` holds, as the (attributes, dimensions, variables) of
+        :func:`refsync.sweeps.store.netcdf_layout`, built without xarray (None where a column
+        has a dtype that path does not cover): ``SweepStore.write_summary`` writes it as
+        ``summary_dataset().to_netcdf`` does, byte for byte, without importing xarray (and
+        through it dask's scheduler lookup, which imports distributed: 0.6 s at the end of
+        a run, docs/performance.md)."""
+        from .store import netcdf_layout
+        df = self.tasks.reset_index(drop=True)
+        n = int(self.manifest["fixed"]["n"])
+        variables = []
+        for name in df.columns:
+            col = df[name]
+            if name in ("plant", "clock", "task_id"):
+                arr = col.to_numpy().astype(str)
+            elif name == "complete":
+                arr = col.to_numpy().astype(np.int8)
+            else:
+                arr = col.to_numpy()
+            variables.append((name, ("task",), arr))
+        variables.append(("task", ("task",), np.arange(len(df))))
+        vals = np.full((len(df), n), np.nan)
+        for i, tid in enumerate(df["task_id"]):
+            if tid in self.values:
+                vals[i] = self.values[tid]
+        variables.append(("value", ("task", "trajectory"), vals))
+        return netcdf_layout(_attrs(self.manifest), variables)
+
     def summary_dataset(self):
         """The per-task table as an ``xarray.Dataset`` along ``task`` (what summary.nc holds)."""
         import xarray as xr
@@ -401,10 +449,9 @@ def _connect(address: str, timeout: float, source: str):
             from None
 
 
-def _local_cluster(n_workers: int, log_path: Path, processes: bool = True):
-    """A local cluster whose worker processes write their stderr to ``log_path``; with
-    ``processes=False`` one worker inside this process (one thread: each chunk runs the
-    kernel on all cores), which pays no second round of imports and numba cache loads.
+def _local_cluster(n_workers: int, log_path: Path):
+    """A local cluster of ``n_workers`` single-threaded worker processes, which write their
+    stderr to ``log_path``.
 
     A Ctrl-C at a terminal reaches the whole process group, worker processes included: they
     ignore SIGINT once started (:mod:`refsync.sweeps._worker_setup`), and one that gets it
@@ -415,32 +462,16 @@ def _local_cluster(n_workers: int, log_path: Path, processes: bool = True):
     """
     from distributed import Client, LocalCluster
     with interrupt.sigint_deferred(raise_after=True), _stderr_to(log_path):
-        if processes:
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None,
-                                   silence_logs=logging.CRITICAL,
-                                   preload=["refsync.sweeps._worker_setup"])
-        else:
-            cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None,
+                               silence_logs=logging.CRITICAL,
+                               preload=["refsync.sweeps._worker_setup"])
         try:
             client = Client(cluster, set_as_default=False)
         except BaseException:
             cluster.close()
             raise
     return cluster, client
-
-
-def _abandon_in_process(cluster, client) -> None:
-    """Ctrl-C with an in-process worker busy: the process is about to exit with the
-    interrupt's one line; close the cluster without waiting for the chunk its thread runs
-    (the thread is a daemon: the process's exit ends it)."""
-    with contextlib.suppress(Exception):
-        client.close(timeout=1)
-    with contextlib.suppress(Exception):
-        for worker in list(cluster.workers.values()):
-            cluster.sync(worker.close, executor_wait=False, timeout=1)
-        cluster.close(timeout=1)
 
 
 def _stop_local_workers(cluster) -> None:
@@ -534,7 +565,7 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         result.computed, result.reused = computed, n_chunks - n_todo
         result.seconds = time.perf_counter() - started
         if {t["task_id"] for t in st.manifest["tasks"]} == set(result.tasks["task_id"]):
-            st.write_summary(result.summary_dataset())
+            st.write_summary(result.summary_layout() or result.summary_dataset())
         return result
     return run_tasks(spec, store=store, runner=run_chunk, job=_job, finish=finish,
                      scheduler=scheduler, workers=workers, threads=threads, progress=progress,
@@ -569,8 +600,8 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
     run_id = uuid.uuid4().hex[:12]
     computed = 0
     chunks: list = []
-    in_process = False    # the local cluster's worker is a thread of this process
-    abandoned = False     # Ctrl-C with such a worker: its running chunk is not waited for
+    threads_here = None   # the default: ChunkThreads of this process
+    results = None
     try:
         chunks = [c for t in spec.tasks() for c in spec.chunks(t)]
         todo = [c for c in chunks if not st.is_complete(c.name)]
@@ -579,10 +610,11 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
         unit = "chunk" if getattr(spec, "chunk", 0) else "task"
         if todo:
             if client is None and workers is None and len(todo) > 1:
-                # The default: one Dask worker in this process, each chunk on all cores.
-                cluster, client = _local_cluster(1, st.path / WORKER_LOG, processes=False)
-                in_process = True
-                kthreads = threads or _cores()
+                # The default: chunk threads in this process, one per core unless each
+                # chunk has more kernel threads.
+                n_threads = min(len(todo), max(1, _cores() // (threads or 1)))
+                kthreads = threads or max(1, _cores() // n_threads)
+                threads_here = ChunkThreads(runner, n_threads)
             elif client is None:
                 n_workers = min(workers or _cores(), len(todo))
                 if n_workers > 1:
@@ -592,9 +624,11 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
                     kthreads = threads
             else:
                 kthreads = threads or 1
+            jobs = [job(spec, c, kthreads) for c in todo]
+            results = threads_here.results(jobs) if threads_here is not None else \
+                _execute(client, jobs, run_id, runner)
             with _progress_bar(len(chunks), len(chunks) - len(todo), progress, unit) as bar:
-                for result in _execute(client, [job(spec, c, kthreads) for c in todo], run_id,
-                                       runner):
+                for result in results:
                     # A KeyboardInterrupt inside netCDF4/xarray can leave their lock held
                     # (the next write then hangs): the write finishes first.
                     with interrupt.sigint_deferred(raise_after=True):
@@ -614,12 +648,15 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
         return out
     except KeyboardInterrupt:
         with interrupt.sigint_deferred():
+            if threads_here is not None:
+                # A thread cannot be stopped: the chunks they run are left to the process's
+                # exit (they are daemons), none is started any more.
+                threads_here.stop()
             if cluster is not None:
                 # Stopping workers under a live scheduler makes Dask log closed comms:
                 # the run is over, and its one line says so.
                 logging.disable(logging.CRITICAL)
                 _stop_local_workers(cluster)
-                abandoned = in_process
             done = sum(st.is_complete(c.name) for c in chunks)
             st.log("run-interrupted", run=run_id, computed=computed, complete=done)
         raise interrupt.Interrupted(
@@ -627,16 +664,87 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
             "same command to resume") from None
     finally:
         with interrupt.sigint_deferred():
-            if abandoned:
-                # A thread cannot be stopped, and closing the cluster would wait for the chunk
-                # it runs (minutes for a long one): leave it to the process's exit.
-                _abandon_in_process(cluster, client)
-            else:
-                if client is not None:
-                    client.close()
-                if cluster is not None:
-                    cluster.close()
+            if threads_here is not None:
+                threads_here.stop()
+                if results is not None:
+                    results.close()  # restores the GIL switch interval
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
             st.close()
+
+
+# While chunk threads run: a thread that wants the GIL (a kernel thread between two
+# trajectories) waits at most this long for a thread running Python (the writes, another
+# chunk's set-up) to hand it over, not Python's default 5 ms: a trajectory of the paper
+# preset over 1e6 s is 3 to 5 ms of kernel, and with another thread busy in Python a kernel
+# thread ran at a quarter of its speed at 5 ms (benchmarks/sweep_throughput.py --gil).
+GIL_SWITCH_S = 1e-4
+
+
+class ChunkThreads:
+    """Chunks run on ``n`` daemon threads of this process, each taking the next job not yet
+    taken and calling ``runner(job)``; :meth:`results` yields the results as they come, to
+    the calling thread (which writes them to the store). A chunk's kernel releases the GIL,
+    so the threads' kernels run in parallel with each other and with the caller's writes.
+
+    :meth:`stop`: no chunk is started any more; those running are abandoned (a thread
+    cannot be stopped): the process's exit ends them, or they finish unobserved."""
+
+    def __init__(self, runner, n: int):
+        self.runner, self.n = runner, max(1, int(n))
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._jobs = iter(())
+        self._out: queue.SimpleQueue = queue.SimpleQueue()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _take(self):
+        with self._lock:
+            return None if self._stop.is_set() else next(self._jobs, None)
+
+    def _work(self) -> None:
+        try:
+            while (job := self._take()) is not None:
+                try:
+                    self._out.put((job, self.runner(job), None))
+                except BaseException as exc:  # reported by results(), in the caller
+                    self._stop.set()
+                    self._out.put((job, None, exc))
+                    return
+        finally:
+            self._out.put(None)  # this thread is done
+
+    def results(self, jobs: list[dict]):
+        """Yield ``runner(job)`` for every job, in the order they complete. A chunk that
+        raises stops the run: a RefsyncError as it is, anything else as SweepError."""
+        self._jobs = iter(jobs)
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(switch, GIL_SWITCH_S))
+        try:
+            workers = [threading.Thread(target=self._work, daemon=True,
+                                        name=f"refsync-chunk-{k}") for k in range(self.n)]
+            for w in workers:
+                w.start()
+            running = len(workers)
+            while running:
+                item = self._out.get()
+                if item is None:
+                    running -= 1
+                    continue
+                job, result, exc = item
+                if exc is not None:
+                    if isinstance(exc, RefsyncError):
+                        raise exc
+                    raise SweepError(f"chunk {job['name']} failed: {type(exc).__name__}: "
+                                     f"{exc}") from exc
+                yield result
+        finally:
+            self.stop()
+            sys.setswitchinterval(switch)
 
 
 def _execute(client, jobs: list[dict], run_id: str, runner=None):

@@ -281,13 +281,21 @@ class SweepStore:
             return False
 
     def write_chunk(self, result: dict) -> Path:
-        """Write one chunk's results (a dict from the task function) and then its marker."""
-        ds = chunk_dataset(result)
+        """Write one chunk's results (a dict from the task function) and then its marker.
+
+        The file is the one ``chunk_dataset(result).to_netcdf(engine="netcdf4")`` writes,
+        byte for byte (``tests/test_sweep_store.py``), written through netCDF4 directly: the
+        xarray Dataset cost 14 ms of CPU a chunk (0.46 s the first, importing xarray's
+        backends), taken from the kernel's cores (docs/performance.md)."""
         name = result["name"]
         nc = self.chunk_path(name)
         tmp = nc.with_name(f".{nc.name}.{os.getpid()}.{time.monotonic_ns()}.part")
+        layout = _chunk_layout(result)
         try:
-            ds.to_netcdf(tmp, engine="netcdf4")
+            if layout is None:  # dtypes the direct writer does not cover: through xarray
+                chunk_dataset(result).to_netcdf(tmp, engine="netcdf4")
+            else:
+                _write_netcdf(tmp, *layout)
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
             size, digest = tmp.stat().st_size, _sha256(tmp)
@@ -301,7 +309,8 @@ class SweepStore:
         _fsync_dir(nc.parent)
         _atomic_write_bytes(self.marker_path(name), (json.dumps(
             {"bytes": size, "sha256": digest, "written": time.time()}) + "\n").encode())
-        self._written[name] = dataset_chunk(ds)
+        self._written[name] = decoded_chunk(result) if layout is not None else \
+            dataset_chunk(chunk_dataset(result))
         return nc
 
     def read_chunk(self, name: str) -> dict:
@@ -328,9 +337,14 @@ class SweepStore:
         return read_log(self.path)
 
     def write_summary(self, ds) -> Path:
+        """Write summary.nc: ``ds`` an ``xarray.Dataset``, or the (attributes, dimensions,
+        variables) of :func:`netcdf_layout` (written as xarray would write that Dataset)."""
         path = self.path / SUMMARY
         tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-        ds.to_netcdf(tmp, engine="netcdf4")
+        if isinstance(ds, tuple):
+            _write_netcdf(tmp, *ds)
+        else:
+            ds.to_netcdf(tmp, engine="netcdf4")
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -360,7 +374,25 @@ def read_log(path) -> list[dict]:
 #   f, ci_low, ci_high (of this chunk alone), dwell {summary: float},
 #   meta {provenance, host, pid, seconds, ...} (JSON)
 
+def _chunk_attrs(result: dict) -> dict:
+    """The file attributes of a chunk (JSON strings for the nested parts)."""
+    return {
+        "name": result["name"], "task_id": result["task_id"], "start": int(result["start"]),
+        "stop": int(result["stop"]),
+        "seed": str(int(result["seed"])),  # uint64-safe in NetCDF attributes
+        "coords": json.dumps(result["coords"], default=_json_default),
+        "dwell": json.dumps(result.get("dwell", {}), default=_json_default, allow_nan=True),
+        "meta": json.dumps(result.get("meta", {}), default=_json_default, allow_nan=True),
+        "refsync_version": __version__,
+    }
+
+
+def _chunk_scalar(result: dict, key: str) -> float:
+    return float(result[key]) if result.get(key) is not None else np.nan
+
+
 def chunk_dataset(result: dict):
+    """The chunk as an ``xarray.Dataset`` (what its file holds; :func:`dataset_chunk` back)."""
     import xarray as xr
     start, stop = int(result["start"]), int(result["stop"])
     data = {}
@@ -370,16 +402,95 @@ def chunk_dataset(result: dict):
         arr = np.asarray(arr)
         data[f"array_{k}"] = (f"array_{k}_dim", arr.reshape(-1))
     for k in ("f", "ci_low", "ci_high"):
-        data[k] = ((), float(result[k]) if result.get(k) is not None else np.nan)
-    attrs = {
-        "name": result["name"], "task_id": result["task_id"], "start": start, "stop": stop,
-        "seed": str(int(result["seed"])),  # uint64-safe in NetCDF attributes
-        "coords": json.dumps(result["coords"], default=_json_default),
-        "dwell": json.dumps(result.get("dwell", {}), default=_json_default, allow_nan=True),
-        "meta": json.dumps(result.get("meta", {}), default=_json_default, allow_nan=True),
-        "refsync_version": __version__,
+        data[k] = ((), _chunk_scalar(result, k))
+    return xr.Dataset(data, coords={"trajectory": np.arange(start, stop)},
+                      attrs=_chunk_attrs(result))
+
+
+# dtypes the direct writer handles as xarray encodes them: floats with a NaN _FillValue,
+# integers without one, unicode strings as variable-length strings (a bool, say, xarray
+# stores as int8 with a dtype attribute; such arrays go through xarray)
+_DIRECT_DTYPES = (np.dtype(np.float64), np.dtype(np.int64), np.dtype(np.int8))
+
+
+def netcdf_layout(attrs: dict, variables: list):
+    """(attributes, dimensions, variables) for :func:`_write_netcdf`: ``variables`` a list of
+    (name, dimension names, array) in the order of the Dataset's variables; the dimensions
+    in the order the variables name them (as xarray creates them). None when an array has
+    a dtype the direct writer does not cover."""
+    dims = {}
+    for name, names, arr in variables:
+        if arr.dtype not in _DIRECT_DTYPES and arr.dtype.kind != "U":
+            return None
+        for d, size in zip(names, arr.shape):
+            if dims.setdefault(d, size) != size:
+                raise ValueError(f"{name}: dimension {d} has sizes {dims[d]} and {size}")
+    return attrs, dims, variables
+
+
+def _chunk_layout(result: dict):
+    """(attributes, dimensions, variables) of a chunk's file, in the order xarray's
+    ``to_netcdf`` creates them (attributes, then the dimensions in the order the variables
+    name them, then the variables: data, then the ``trajectory`` coordinate); each variable
+    is (name, dimensions, array). None when an array has a dtype outside
+    :data:`_DIRECT_DTYPES`."""
+    start, stop = int(result["start"]), int(result["stop"])
+    variables = []
+    for k, arr in result.get("per_trajectory", {}).items():
+        variables.append((f"traj_{k}", ("trajectory",), np.asarray(arr)))
+    for k, arr in result.get("arrays", {}).items():
+        variables.append((f"array_{k}", (f"array_{k}_dim",), np.asarray(arr).reshape(-1)))
+    for k in ("f", "ci_low", "ci_high"):
+        variables.append((k, (), np.asarray(_chunk_scalar(result, k))))
+    variables.append(("trajectory", ("trajectory",), np.arange(start, stop)))
+    if any(arr.dtype.kind == "U" for _, _, arr in variables):
+        return None  # decoded_chunk does not cover them
+    return netcdf_layout(_chunk_attrs(result), variables)
+
+
+def _write_netcdf(path: Path, attrs: dict, dims: dict, variables: list) -> None:
+    """A NetCDF4 file as xarray's netcdf4 engine writes it (its defaults: contiguous
+    storage, no compression, a NaN _FillValue for floats, none for integers)."""
+    import netCDF4
+    ds = netCDF4.Dataset(os.fspath(path), mode="w", clobber=True, diskless=False,
+                         persist=False, format="NETCDF4")
+    try:
+        for k, x in attrs.items():
+            ds.setncattr(k, x)
+        for d, size in dims.items():
+            ds.createDimension(d, size=size)
+        for name, names, arr in variables:
+            text = arr.dtype.kind == "U"
+            var = ds.createVariable(
+                varname=name, datatype=str if text else arr.dtype, dimensions=names,
+                zlib=False, complevel=4,
+                shuffle=True, fletcher32=False, contiguous=False, chunksizes=None,
+                endian="native", least_significant_digit=None,
+                fill_value=np.nan if arr.dtype.kind == "f" else None)
+            var.set_auto_maskandscale(False)
+            var[...] = arr.astype(object) if text else arr
+    finally:
+        ds.close()
+
+
+def decoded_chunk(result: dict) -> dict:
+    """What :meth:`SweepStore.read_chunk` reads back from the file of ``result`` (as
+    :func:`dataset_chunk` decodes it), without writing or reading a file."""
+    attrs = _chunk_attrs(result)
+    out = {
+        "name": attrs["name"], "task_id": attrs["task_id"], "start": attrs["start"],
+        "stop": attrs["stop"], "seed": int(attrs["seed"]), "coords": json.loads(attrs["coords"]),
+        "dwell": json.loads(attrs["dwell"]), "meta": json.loads(attrs["meta"]),
+        "per_trajectory": {}, "arrays": {},
     }
-    return xr.Dataset(data, coords={"trajectory": np.arange(start, stop)}, attrs=attrs)
+    for k in ("f", "ci_low", "ci_high"):
+        x = _chunk_scalar(result, k)
+        out[k] = None if np.isnan(x) else x
+    for k, arr in result.get("per_trajectory", {}).items():
+        out["per_trajectory"][k] = np.array(arr)
+    for k, arr in result.get("arrays", {}).items():
+        out["arrays"][k] = np.array(arr).reshape(-1)
+    return out
 
 
 def dataset_chunk(ds) -> dict:
