@@ -259,7 +259,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             if Vr[q]:
                 xs[q] = Lv[q] if exact else _open_temp(cs, q, Tref[q], Pinf, dP, alpha, step)
                 Tref[q] = xs[q]
-            elif record_states or (switching and sx[q] - s_best <= tol):
+            elif (record_states and record_events) or (switching and sx[q] - s_best <= tol):
                 if exact:
                     xs[q] = Lv[q]
                 else:
