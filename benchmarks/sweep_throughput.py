@@ -2,6 +2,8 @@
 
     python benchmarks/sweep_throughput.py OLD_SRC NEW_SRC [--repeat 2] [--n 3000]
         [--t-end 1e6] [--epsilon 0.15] [--chunk 100] [--threads 2] [--memory-n 200]
+        [--no-memory]
+    python benchmarks/sweep_throughput.py --gil [--repeat 3]
 
 Each repeat runs, for OLD then NEW (PYTHONPATH=SRC, alternated):
 
@@ -14,13 +16,23 @@ Each repeat runs, for OLD then NEW (PYTHONPATH=SRC, alternated):
 and prints bench seconds / sweep wall seconds (the issue's target: >= 0.75), then where each
 sweep's wall seconds went, from its store (``log.jsonl`` times, each chunk's ``seconds`` and
 ``kernel_seconds``): ``start`` from the command's start to the run's first log line (imports,
-store), ``cluster`` from there to the first chunk's start, ``kernel`` and ``chunk python``
-(the chunks' kernel seconds and the rest of their seconds, summed over chunks: with worker
-processes they run in parallel, so the sums exceed the span), ``summary`` from the last chunk
-to the run's end (combining, summary.nc) and ``exit`` from there to the command's end. Then the memory
-in the horizon: ``refsync sweep ... --n M --workers 1 --threads K`` (one process, so that the
-peak RSS is the whole sweep's) at t_end T and 4 T, peak RSS of each. One untimed warm-up
-sweep per checkout first (numba loads or compiles its caches).
+store), ``cluster`` from there to the first chunk's start (a Dask cluster where one is
+started; the first chunk's own one-offs, the references and numba's cache loads, count in its
+``chunk python``), ``kernel`` and ``chunk python`` (the chunks' kernel seconds and the rest of
+their seconds, summed over chunks: where chunks run in parallel, on worker processes or on
+the chunk threads of the default, the sums exceed the span), ``summary`` from the last chunk
+to the run's end (combining, summary.nc) and ``exit`` from there to the command's end. Then
+the memory in the horizon: the default sweep and ``refsync sweep ... --n M --workers 1
+--threads K`` (one process, so that the peak RSS is the whole sweep's) at t_end T and 4 T,
+peak RSS of each. One untimed warm-up sweep per checkout first (numba loads or compiles its
+caches).
+
+``--gil`` (no checkouts; the code on ``PYTHONPATH``): why the chunk threads shorten Python's
+GIL switch interval (``refsync.sweeps.engine.GIL_SWITCH_S``). One chunk's work
+(``estimate_prevalence``, 100 trajectories over 1e6 s, eps 0.15, one kernel thread) timed
+alone, beside a thread spinning in Python at the default interval (5 ms) and at
+``GIL_SWITCH_S``, and beside a spinning process (the same competition for a core, no GIL):
+wall seconds and the kernel thread's CPU seconds, ``--repeat`` rounds.
 """
 from __future__ import annotations
 
@@ -81,7 +93,63 @@ def _split(store, began, wall):
             "summary": end - max(r["time"] for r in chunks), "exit": began + wall - end}
 
 
+def gil(repeat: int) -> None:
+    """The ``--gil`` measurement (see the module docstring), in this process."""
+    import threading
+
+    import refsync
+    from refsync.analysis.prevalence import estimate_prevalence, reference_context
+    from refsync.noise.thickening import NoiseSpec
+    from refsync.sweeps.engine import GIL_SWITCH_S
+    plant = refsync.preset("paper")
+    orbit, levels, ref = reference_context(plant, "peak")
+    kw = dict(noise=NoiseSpec(0.15), threads=1, orbit=orbit, levels=levels,
+              overlap_reference=ref)
+    estimate_prevalence(plant, n=2, t_end=1e4, **kw)  # numba cache loads
+
+    def spin(stop):
+        while not stop.is_set():
+            pass
+    default = sys.getswitchinterval()
+    modes = (("alone", default), ("python thread", default),
+             ("python thread", GIL_SWITCH_S), ("spinning process", default))
+    print("# one chunk: estimate_prevalence(paper, eps 0.15, n=100, t_end=1e6, threads=1)")
+    print("| round | beside | switch interval s | wall s | kernel thread CPU s | load |")
+    print("|---|---|---|---|---|---|")
+    for k in range(repeat):
+        for beside, interval in modes:
+            stop, other, proc = threading.Event(), None, None
+            sys.setswitchinterval(interval)
+            if beside == "python thread":
+                other = threading.Thread(target=spin, args=(stop,))
+                other.start()
+            elif beside == "spinning process":
+                proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            try:
+                wall, cpu = time.perf_counter(), time.thread_time()
+                estimate_prevalence(plant, n=100, t_end=1e6, **kw)
+                wall, cpu = time.perf_counter() - wall, time.thread_time() - cpu
+            finally:
+                stop.set()
+                if other is not None:
+                    other.join()
+                if proc is not None:
+                    proc.kill()
+                    proc.wait()
+                sys.setswitchinterval(default)
+            print(f"| {k + 1} | {beside} | {interval:g} | {wall:.3f} | {cpu:.3f} | "
+                  f"{os.getloadavg()[0]:.2f} |", flush=True)
+
+
 def main(argv=None):
+    if argv is None:
+        argv = sys.argv[1:]
+    if "--gil" in argv:
+        ap = argparse.ArgumentParser()
+        ap.add_argument("--gil", action="store_true")
+        ap.add_argument("--repeat", type=int, default=3)
+        gil(ap.parse_args(argv).repeat)
+        return
     ap = argparse.ArgumentParser()
     ap.add_argument("old")
     ap.add_argument("new")
@@ -125,17 +193,19 @@ def main(argv=None):
         if args.no_memory:
             return
         print(f"\n# memory: refsync sweep --preset paper --epsilon {args.epsilon} --n "
-              f"{args.memory_n} --t-end T --chunk {args.chunk} --workers 1 --threads "
-              f"{args.threads} --store DIR")
-        print("| code | t_end s | wall s | peak RSS MB |")
-        print("|---|---|---|---|")
-        for t_end in (args.t_end, 4 * args.t_end):
-            for label, src in srcs:
-                wall, rss, _ = _sweep(src, ["--epsilon", str(args.epsilon), "--n",
-                                         str(args.memory_n), "--t-end", f"{t_end:g}", "--chunk",
-                                         str(args.chunk), "--workers", "1", "--threads",
-                                         str(args.threads)], tmp)
-                print(f"| {label} | {t_end:g} | {wall:.2f} | {rss:.0f} |", flush=True)
+              f"{args.memory_n} --t-end T --chunk {args.chunk} [--workers 1 --threads "
+              f"{args.threads}] --store DIR")
+        print("| code | execution | t_end s | wall s | peak RSS MB |")
+        print("|---|---|---|---|---|")
+        one = ["--workers", "1", "--threads", str(args.threads)]
+        for extra, execution in (([], "default"), (one, "--workers 1")):
+            for t_end in (args.t_end, 4 * args.t_end):
+                for label, src in srcs:
+                    wall, rss, _ = _sweep(src, ["--epsilon", str(args.epsilon), "--n",
+                                             str(args.memory_n), "--t-end", f"{t_end:g}",
+                                             "--chunk", str(args.chunk), *extra], tmp)
+                    print(f"| {label} | {execution} | {t_end:g} | {wall:.2f} | {rss:.0f} |",
+                          flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -1,5 +1,9 @@
-"""refsync sweep: f(eps) over a grid of plants, plant sizes, eps and clocks, on Dask
-distributed, into a resumable store (docs/sweeps.md)."""
+"""refsync sweep: f(eps) over a grid of plants, plant sizes, eps and clocks, on threads of
+this process, local worker processes or a Dask cluster, into a resumable store
+(docs/sweeps.md)."""
+import atexit
+import gc
+
 import click
 
 from .. import validation as v
@@ -60,10 +64,11 @@ FLAGS = {"plants": "--preset", "epsilon": "--epsilon", "cases": "--cases", "cloc
 @click.option("--connect-timeout", default="5", show_default=True, metavar="S",
               help="Seconds to wait for --scheduler to answer.")
 @click.option("--workers", default=None, metavar="K",
-              help="Local worker processes (default: one Dask worker in this process, "
-                   "each chunk on all cores; 1 runs in this process without Dask).")
+              help="Local Dask worker processes (default: threads of this process, one "
+                   "chunk each, one per core; 1 runs the chunks one by one in this process).")
 @click.option("--threads", default=None, metavar="K",
-              help="Kernel threads per task (default: cores / workers locally, 1 on a cluster).")
+              help="Kernel threads per chunk (default: 1 on the default threads, which are "
+                   "cores / K then; cores / workers with --workers; 1 on a cluster).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list, one object per task.")
 def command(plants, config_path, cases, epsilon, clocks, method, dt, n, t_end, burn_in, seed,
             metric, ci, chunk, store, extend, scheduler, connect_timeout, workers, threads,
@@ -97,6 +102,10 @@ def command(plants, config_path, cases, epsilon, clocks, method, dt, n, t_end, b
                        progress=progress_wanted(), extend=extend, connect_timeout=timeout,
                        sources={"store": "--store", "scheduler": "--scheduler",
                                 "workers": "--workers", "threads": "--threads"})
+    # Everything is in the store: at the interpreter's exit its garbage collections over the
+    # objects of numba, pandas and scipy would take 0.3 to 0.5 s (docs/performance.md) to
+    # free memory the process gives back anyway; frozen objects are not traversed.
+    atexit.register(gc.freeze)
     if as_json:
         echo_json(result.to_list())
         return

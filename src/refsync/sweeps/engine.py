@@ -1,5 +1,6 @@
-"""Running a sweep: tasks on Dask distributed (a local cluster or an existing scheduler),
-results into a resumable store, combined into a :class:`SweepResult`.
+"""Running a sweep: tasks on threads of this process or on Dask distributed (a local cluster
+or an existing scheduler), results into a resumable store, combined into a
+:class:`SweepResult`.
 
 Each chunk runs :func:`run_chunk` on a worker: one call of
 :func:`refsync.analysis.prevalence.estimate_prevalence` for its trajectories (the task's seed,
@@ -526,8 +527,8 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         complete chunks are not recomputed) when it was made with the same sweep, and refused
         (:class:`InputError`, the folder left untouched) otherwise.
     scheduler : address of a running Dask scheduler (``tcp://HOST:PORT``); default: run locally.
-    workers : local worker processes (default: one Dask worker inside this process, each
-        chunk on all cores; 1 runs in this process without Dask).
+    workers : local Dask worker processes (default: chunk threads of this process, one per
+        core, without Dask; 1 runs the chunks one by one in this process).
     threads : kernel threads per chunk (default: see the module docstring).
     progress : progress bar with an ETA on stderr (default: when stderr is a terminal).
     extend : accept a store made with the same fixed parameters and another grid, adding the
