@@ -691,7 +691,9 @@ class ChunkThreads:
     so the threads' kernels run in parallel with each other and with the caller's writes.
 
     :meth:`stop`: no chunk is started any more; those running are abandoned (a thread
-    cannot be stopped): the process's exit ends them, or they finish unobserved."""
+    cannot be stopped): the process's exit ends them, or they finish unobserved. (Not a
+    ``concurrent.futures.ThreadPoolExecutor``: its threads are joined at the interpreter's
+    exit, so a Ctrl-C would wait for the running chunks.)"""
 
     def __init__(self, runner, n: int):
         self.runner, self.n = runner, max(1, int(n))
