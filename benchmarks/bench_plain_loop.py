@@ -89,7 +89,7 @@ def cpu_inner(record: bool) -> None:
             spent[0] += time.process_time() - c
         return call
 
-    for module, name in ((S.SM, "run_ensemble_small"), (S.Q, "run_ensemble_queue"),
+    for module, name in ((S.SK, "run_ensemble_small"), (S.Q, "run_ensemble_queue"),
                          (S.K, "run_ensemble")):
         setattr(module, name, timed(getattr(module, name)))
     run = S.simulate(plant, 1e6, init, n=100, seed=1, **kw)
