@@ -70,7 +70,8 @@ def _inlined(module, names):
     12 % of the kernel's time (docs/performance.md, "Against a plain C loop")."""
     scope = dict(vars(module))
     for name in names:
-        py = getattr(module, name).py_func
+        py = getattr(module, name)
+        py = getattr(py, "py_func", py)  # the plain function under NUMBA_DISABLE_JIT
         scope[name] = njit(inline="always")(types.FunctionType(py.__code__, scope, name,
                                                                py.__defaults__, py.__closure__))
     return [scope[name] for name in names]
@@ -98,16 +99,150 @@ def _open_temp(cs, q, T, Pinf, dP, alpha, s):
     return open_state(T, cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf, dP, alpha, s)[0]
 
 
-@njit(cache=True)
-def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L):
+# ---------------------------------------------------------------------------------------------
+# The flows of the per-event loop with the per-case constants' reciprocals precomputed.
+#
+# A division costs about 10 ns of latency on the development machine (benchmarks/
+# bench_plain_loop.py; 4 ns for a multiplication), and the hot path of the kernel was a chain of
+# them: -E/k and (E_k - E_a)/(alpha - k) in every flow evaluation, five in every Halley step,
+# two in every frozen-pressure crossing. Here 1/k, 1/a, 1/(alpha - k) and b/a are computed once
+# per call, the Halley step takes one division, and log1p is one log plus a correction. Each
+# replacement rounds differently from kernels/flows.py by at most an ulp or two (x * (1/k)
+# against x / k: at most 1.5 ulp), so the events equal the event-queue and dense kernels' to
+# rounding as before (tests/test_kernel_small.py); the accuracy arguments are at each function
+# and tests/test_kernel_small.py checks each against kernels/flows.py.
+
+
+@njit(inline="always")
+def fast_log1p(u):
+    """log(1 + u) for u > -1 from one ``log``: with w = fl(1 + u), the rounding error
+    e = (1 + u) - w = u - (w - 1) is exact (w - 1 is exact by Sterbenz for w in [0.5, 2], and
+    below ulp(w) / 2 where not), and log(1 + u) = log(w) + log(1 + e / w) = log(w) + e / w
+    to within (e / w)^2 / 2 < 1e-32. So the error is log's (below one ulp) plus one rounding:
+    as accurate as ``math.log1p`` (tests/test_kernel_small.py), and 25 % faster on glibc; the
+    division overlaps the log."""
+    w = 1.0 + u
+    return math.log(w) + (u - (w - 1.0)) / w
+
+
+@njit(inline="always")
+def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
+    """:func:`refsync.kernels.flows.closed_cross_up` with 1/a and b/a (``Tsat``, degrees C)
+    given: the first s >= 0 with T(s) >= L (inf if never)."""
+    if T0 >= L:
+        return 0.0
+    if Tsat <= L:
+        return INF
+    return fast_log1p((L - T0) / (Tsat - L)) * inv_a
+
+
+@njit(inline="always")
+def closed_temp_inv(T0, a, Tsat, s):
+    """Closed-valve temperature s seconds after T0: T0 + expm1(-a s) (T0 - b/a), the closed
+    form of :func:`refsync.kernels.flows.temp_closed` with one transcendental call and no
+    division (the same error bound: a few ulps of max(|T0|, |b/a|))."""
+    return T0 + math.expm1(-a * s) * (T0 - Tsat)
+
+
+@njit(inline="always")
+def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
+    """(T(s), P(s)) of the open-valve flow: :func:`refsync.kernels.flows.open_state` with
+    1/k (``inv_k``) and 1/(alpha - k) (``inv_r``) given; ``far`` says |alpha - k| >=
+    max(alpha, |k|) / 2 (elsewhere open_state's own branches)."""
+    if not far:
+        return open_state(T0, k, g, f, Pinf, dP, alpha, s)
+    x = k * s
+    if abs(x) < 1e-9:
+        em1 = -x * (1.0 - 0.5 * x)
+        phik = s * (1.0 - 0.5 * x)
+    else:
+        em1 = math.expm1(-x)
+        phik = -em1 * inv_k
+    ea = math.expm1(-alpha * s)
+    ps = (em1 - ea) * inv_r
+    T = T0 * (1.0 + em1) + (g * Pinf + f) * phik + g * dP * ps
+    return T, Pinf + dP * (1.0 + ea)
+
+
+@njit(inline="always")
+def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
+    """:func:`refsync.kernels.flows.frozen_cross` with 1/k given (one division)."""
+    gap = L - T0
+    if not direction * gap > 0.0:
+        return 0.0
+    c = forcing - k * T0
+    if not direction * c > 0.0:
+        return INF
+    y = gap / c
+    ky = k * y
+    if ky >= 1.0:
+        return INF
+    if ky == 0.0:
+        return y
+    return -fast_log1p(-ky) * inv_k
+
+
+@njit(inline="always")
+def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, inv_k,
+                     inv_r, far):
+    """:func:`refsync.kernels.flows._newton_bracketed` with one division per step: the Halley
+    step nr / (1 - nr T2 / (2 T1)) (nr = D / D1) is D D1 / (D1^2 - D direction T2 / 2), the
+    test den > 1/2 is D1^2 - D direction T2 / 2 > D1^2 / 2, and the stopping rule
+    |T2^2 / (4 T1^2) - T3 / (6 T1)| |step|^3 <= 1e-16 (1 + s) is multiplied through by T1^2
+    (> 0 where it is tested). The same iterates up to rounding, the same bracket safeguards."""
+    if not hi > lo:
+        return hi
+    x = guess
+    if not (lo < x < hi) and k > 0.0 and k != alpha:
+        Tinf = (g * Pinf + f) * inv_k
+        A = T0 - Tinf + g * dP * inv_r
+        q = A / (L - Tinf)
+        if q > 1.0:
+            x = math.log(q) * inv_k
+    if not (lo < x < hi):
+        x = 0.5 * (lo + hi)
+    for _ in range(100):
+        T, P = open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, x)
+        D = direction * (T - L)
+        if D < 0.0:
+            lo = x
+        elif D > 0.0:
+            hi = x
+        else:
+            return x
+        if hi - lo <= 4e-16 * hi:
+            return hi
+        T1 = -k * T + g * P + f
+        D1 = direction * T1
+        xn = 0.5 * (lo + hi)
+        if D1 > 0.0:
+            P1 = -alpha * (P - Pinf)
+            T2 = -k * T1 + g * P1
+            T3 = -k * T2 - alpha * g * P1
+            sq = D1 * D1
+            den = sq - 0.5 * D * direction * T2
+            step = D * D1 / den if den > 0.5 * sq else D / D1
+            a_step = abs(step)
+            C = abs(0.25 * T2 * T2 - T3 * T1 * (1.0 / 6.0))
+            if a_step <= 1e-3 * (1.0 + x) and C * (a_step * a_step * a_step) <= \
+                    1e-16 * (1.0 + x) * sq:
+                return min(max(x - step, lo), hi)
+            if lo < x - step < hi:
+                xn = x - step
+        x = xn
+    return hi
+
+
+@njit(inline="always")
+def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L, inv_k, inv_r):
     """The open valve's crossing of L (s) with the pressure transient dropped:
     T(s) = Tinf + A exp(-k s) + B exp(-alpha s) without the B term; -inf where it has none.
     The starting point of :func:`refsync.kernels.flows.open_cross_guess` by default."""
     if not (k > 0.0 and k != alpha):
         return -INF
-    Tinf = (g * Pinf + f) / k
-    q = (T0 - Tinf - g * dP / (k - alpha)) / (L - Tinf)
-    return math.log(q) / k if q > 1.0 else -INF
+    Tinf = (g * Pinf + f) * inv_k
+    q = (T0 - Tinf + g * dP * inv_r) / (L - Tinf)
+    return math.log(q) * inv_k if q > 1.0 else -INF
 
 
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
@@ -153,6 +288,20 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     fresh = np.zeros(N, dtype=np.int8)  # open: not looked at since its opening
     rs = rng[r]
     xs = np.empty(N)          # states at the switching instant
+    # Per-case constants of the flows (see "The flows of the per-event loop" above).
+    inv_a = np.empty(N)       # 1/a, s
+    tsat = np.empty(N)        # b/a: where the closed flow tends, degrees C
+    inv_k = np.empty(N)       # 1/k, s
+    inv_r = np.empty(N)       # 1/(alpha - k), s
+    far = np.empty(N, dtype=np.bool_)  # |alpha - k| >= max(alpha, |k|) / 2
+    for q in range(N):
+        a = cs[q, CASE_A]
+        k = cs[q, CASE_K]
+        inv_a[q] = 1.0 / a
+        tsat[q] = cs[q, CASE_B] / a
+        inv_k[q] = 1.0 / k
+        inv_r[q] = 1.0 / (alpha - k)
+        far[q] = abs(alpha - k) >= 0.5 * max(alpha, abs(k))
     msum = 0.0
     for q in range(N):
         e = cs[q, CASE_EPS]
@@ -163,7 +312,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             Lv[q] = cs[q, CASE_TL] - lev[q] if e > 0.0 else cs[q, CASE_TL]
         else:
             Lv[q] = cs[q, CASE_TU] + lev[q] if e > 0.0 else cs[q, CASE_TU]
-            scr[q] = closed_cross_up(Tr[q], cs[q, CASE_A], cs[q, CASE_B], Lv[q])
+            scr[q] = closed_cross_up_inv(Tr[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
 
     zero_steps = 0
     while t_now < t_stop:
@@ -184,27 +333,47 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             kq = cs[q, CASE_K]
             gq = cs[q, CASE_G]
             fq = cs[q, CASE_F]
+            ikq = inv_k[q]
+            irq = inv_r[q]
+            fq_far = far[q]
+            T0 = Tref[q]
+            L = Lv[q]
             opening = fresh[q] != 0
             fresh[q] = 0
             x0 = -INF
             if tx[q] == -INF:
-                x0 = _slow_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q])
+                x0 = _slow_cross(T0, kq, gq, fq, Pinf, dP, alpha, L, ikq, irq)
                 guess = s_open[q] + (x0 - s_slow[q]) if s_open[q] > -INF and x0 > -INF else -INF
             else:
                 # The crossing found in the previous mode is an excellent first guess.
                 guess = tx[q] - (t_now + tc)
-            if s_best < INF and (not guess > -INF or guess >= s_best):
-                # A switching is due before the crossing is likely to come: the flow with P
-                # frozen at the end of its way that cools fastest bounds the crossing from
-                # below (comparison principle); beyond the tie tolerance it need not be found.
-                lb = frozen_cross(Tref[q], kq, min(gq * Pn, gq * Pinf) + fq, Lv[q], -1.0)
-                lb -= LB_ABS + LB_REL * lb
-                if lb > s_best + max(TIE_ATOL, TIE_RTOL * s_best):
-                    sx[q] = lb
-                    continue
-            s = open_cross_guess(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, guess)
-            if s == -1.0:
-                s = open_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, 0.0)
+            # The open flow's crossing (flows.open_cross_guess, direction -1: cooling to L),
+            # bracketed by the flows with P frozen at either end of its way (comparison
+            # principle): P0 = P(0) cools fastest where g P0 <= g Pinf.
+            if T0 <= L:
+                s = 0.0
+            else:
+                P0 = Pinf + dP
+                forcing0 = gq * P0 + fq
+                forcing_inf = gq * Pinf + fq
+                s_fast = frozen_cross_inv(T0, kq, ikq, min(forcing0, forcing_inf), L, -1.0)
+                if s_best < INF and (not guess > -INF or guess >= s_best):
+                    # A switching is due before the crossing is likely to come: the fast
+                    # frozen flow's crossing bounds it from below; beyond the tie tolerance it
+                    # need not be found.
+                    lb = s_fast - (LB_ABS + LB_REL * s_fast)
+                    if lb > s_best + max(TIE_ATOL, TIE_RTOL * s_best):
+                        sx[q] = lb
+                        continue
+                if s_fast == INF:
+                    s = INF  # even the fastest frozen flow never gets there
+                else:
+                    s_slw = frozen_cross_inv(T0, kq, ikq, max(forcing0, forcing_inf), L, -1.0)
+                    if s_slw == INF:
+                        s = open_cross(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, 0.0)
+                    else:
+                        s = halley_bracketed(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, s_fast,
+                                             s_slw, guess, ikq, irq, fq_far)
             if opening and x0 > -INF and s < INF:
                 s_open[q] = s
                 s_slow[q] = x0
@@ -242,10 +411,13 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 c = sm_count[r]
                 for q in range(N):
                     if Vr[q]:
-                        sm_x[r, c, q] = _open_temp(cs, q, Tref[q], Pinf, dP, alpha, s)
+                        sm_x[r, c, q] = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
+                                                  cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
+                                                  inv_r[q], far[q], s)[0]
                     else:
-                        sm_x[r, c, q] = _closed_temp(cs, q, Tref[q], ((t_now - tref[q])
-                                                                      + (tc - cref[q])) + s)
+                        sm_x[r, c, q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                                        ((t_now - tref[q]) + (tc - cref[q]))
+                                                        + s)
                     sm_v[r, c, q] = Vr[q]
                 sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
                 sm_count[r] = c + 1
@@ -257,14 +429,18 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         for q in range(N):
             exact = switching and sx[q] == step and step > 0.0 and not record_states
             if Vr[q]:
-                xs[q] = Lv[q] if exact else _open_temp(cs, q, Tref[q], Pinf, dP, alpha, step)
+                if exact:
+                    xs[q] = Lv[q]
+                else:
+                    xs[q] = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf,
+                                      dP, alpha, inv_k[q], inv_r[q], far[q], step)[0]
                 Tref[q] = xs[q]
             elif record_states or (switching and sx[q] - s_best <= tol):
                 if exact:
                     xs[q] = Lv[q]
                 else:
-                    xs[q] = _closed_temp(cs, q, Tref[q], ((t_now - tref[q]) + (tc - cref[q]))
-                                         + step)
+                    xs[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                            ((t_now - tref[q]) + (tc - cref[q])) + step)
         if step > 0.0:
             Pn = Pinf + dP * math.exp(-alpha * step)
         if not switching:
@@ -303,7 +479,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 Lv[q] = cs[q, CASE_TU] + U if e > 0.0 else cs[q, CASE_TU]
                 tref[q] = t_now
                 cref[q] = tc
-                scr[q] = closed_cross_up(xs[q], cs[q, CASE_A], cs[q, CASE_B], Lv[q])
+                scr[q] = closed_cross_up_inv(xs[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
             if record_events:
                 record_event(r, t_now, counts[r, CNT_J], q, v, 0, xs, Pn, record_states,
                              ev_real, ev_int, ev_count)
@@ -317,7 +493,8 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         if Vr[q]:
             Tr[q] = Tref[q]
         else:
-            Tr[q] = _closed_temp(cs, q, Tref[q], (t_now - tref[q]) + (tc - cref[q]))
+            Tr[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                    (t_now - tref[q]) + (tc - cref[q]))
     xr[N] = Pn
     clock_state[r, CLK_T] = t_now
     if t_now >= t_end:
