@@ -119,10 +119,12 @@ def fast_log1p(u):
     e = (1 + u) - w = u - (w - 1) is exact (w - 1 is exact by Sterbenz for w in [0.5, 2], and
     below ulp(w) / 2 where not), and log(1 + u) = log(w) + log(1 + e / w) = log(w) + e / w
     to within (e / w)^2 / 2 < 1e-32. So the error is log's (below one ulp) plus one rounding:
-    as accurate as ``math.log1p`` (tests/test_kernel_small.py), and 25 % faster on glibc; the
-    division overlaps the log."""
+    as accurate as ``math.log1p`` (tests/test_kernel_small.py), and 25 % faster on glibc. The
+    correction is computed before the call so that its division overlaps the log (the
+    compiler keeps that order across the call)."""
     w = 1.0 + u
-    return math.log(w) + (u - (w - 1.0)) / w
+    corr = (u - (w - 1.0)) / w
+    return math.log(w) + corr
 
 
 @njit(inline="always")
@@ -289,6 +291,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     rs = rng[r]
     xs = np.empty(N)          # states at the switching instant
     # Per-case constants of the flows (see "The flows of the per-event loop" above).
+    inv_alpha = 1.0 / alpha  # s
     inv_a = np.empty(N)       # 1/a, s
     tsat = np.empty(N)        # b/a: where the closed flow tends, degrees C
     inv_k = np.empty(N)       # 1/k, s
@@ -319,7 +322,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         if (record_events and ev_count[r] + N > ev_cap) or (fold_events and fold_room(r, fold) < N):
             counts[r, CNT_STATUS] = BUFFER_FULL
             break
-        Pinf = (beta + msum) / alpha
+        Pinf = (beta + msum) * inv_alpha
         dP = Pn - Pinf
         s_best = INF
         for q in range(N):
