@@ -236,15 +236,63 @@ def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, 
 
 
 @njit(inline="always")
-def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L, inv_k, inv_r):
-    """The open valve's crossing of L (s) with the pressure transient dropped:
-    T(s) = Tinf + A exp(-k s) + B exp(-alpha s) without the B term; -inf where it has none.
-    The starting point of :func:`refsync.kernels.flows.open_cross_guess` by default."""
-    if not (k > 0.0 and k != alpha):
-        return -INF
-    Tinf = (g * Pinf + f) * inv_k
-    q = (T0 - Tinf + g * dP * inv_r) / (L - Tinf)
-    return math.log(q) * inv_k if q > 1.0 else -INF
+def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, guess, inv_k,
+                inv_r, far):
+    """The first crossing of L by the open flow (direction*(T(s) - L) >= 0), as
+    :func:`refsync.kernels.flows.open_cross_guess` from a guess (s), given the crossing
+    ``lo`` of the fast frozen-pressure flow (finite), but with the slow frozen flow's crossing
+    (the upper end of the bracket, a ``log``) computed only where it is needed.
+
+    With D(s) = direction*(T(s) - L) (D(0) < 0) and at most one critical point of T, D has at
+    most two zeros, the first, z, where D rises through 0. So a point x with D(x) > 0 bounds z
+    from above (hi = x); once some hi is known, every x < hi with D(x) < 0 lies below z (one
+    zero in (0, hi)); and before that, a point with D(x) < 0 and D'(x) > 0 lies below z (past
+    the second zero D falls; where T first rises, D' < 0 too). Halley steps from the guess
+    (:func:`halley_bracketed`'s) keep to these certified bounds; where they cannot (a point
+    that cannot be placed, a step that leaves the bounds with no finite upper bound), the slow
+    frozen crossing is computed and :func:`halley_bracketed` finishes on the full bracket
+    (the general search where it is not finite). On the presets the slow crossing is needed
+    in under 1 % of the calls."""
+    hi = INF
+    x = guess
+    if lo < x < INF:
+        for _ in range(4):
+            T, P = open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, x)
+            D = direction * (T - L)
+            T1 = -k * T + g * P + f
+            D1 = direction * T1
+            if D > 0.0:
+                hi = x
+            elif D < 0.0:
+                if hi == INF and not D1 > 0.0:
+                    break  # x cannot be placed against the crossing
+                lo = x
+            else:
+                return x
+            if hi < INF and hi - lo <= 4e-16 * hi:
+                return hi
+            if not D1 > 0.0:
+                break  # bisection needs the full bracket
+            P1 = -alpha * (P - Pinf)
+            T2 = -k * T1 + g * P1
+            T3 = -k * T2 - alpha * g * P1
+            sq = D1 * D1
+            den = sq - 0.5 * D * direction * T2
+            step = D * D1 / den if den > 0.5 * sq else D / D1
+            a_step = abs(step)
+            C = abs(0.25 * T2 * T2 - T3 * T1 * (1.0 / 6.0))
+            if a_step <= 1e-3 * (1.0 + x) and C * (a_step * a_step * a_step) <= \
+                    1e-16 * (1.0 + x) * sq:
+                return min(max(x - step, lo), hi)
+            xn = x - step
+            if not (lo < xn < hi):
+                break
+            x = xn
+    s_slow = frozen_cross_inv(T0, k, inv_k, slow_forcing, L, direction)
+    if s_slow == INF:
+        return open_cross(T0, k, g, f, Pinf, dP, alpha, L, direction, 0.0)
+    return halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, min(hi, s_slow),
+                            x, inv_k, inv_r, far)
 
 
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
@@ -282,11 +330,18 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     scr = np.empty(N)         # closed: crossing time relative to tref, s
     sx = np.empty(N)          # switching time relative to t_now, s
     tx = np.full(N, -INF)     # open: the crossing found in the previous mode (absolute s)
-    # At an opening, the crossing found at the case's previous opening, shifted by the change
-    # of the transient-free crossing since then, starts the iteration: two evaluations of the
-    # flow instead of three on the presets (the transient-free crossing alone is 50 % off).
-    s_open = np.full(N, -INF)  # crossing found at the previous opening, s after it
-    s_slow = np.full(N, -INF)  # the transient-free crossing then, s
+    # At an opening, the crossing found at the case's previous opening with as many other
+    # valves open (the same mode, for equal m), shifted by the change of the transient-free
+    # crossing log(A / d) / k since then, starts the iteration (the transient-free crossing
+    # alone is 50 % off; the previous opening in another mode 2 s off in a third of the
+    # openings of the paper preset, one flow evaluation more). The shift is log(A / A') / k -
+    # log(d / d') / k, from three terms of the series of log(1 + x) where |x| < 1/64 (error
+    # below x^4 / 4 / k: a guess within 1e-4 s), else from one log.
+    mem_s = np.full((N, N), -INF)  # [q, other open valves]: crossing found then, s after it
+    mem_A = np.empty((N, N))       # A = T0 - Tinf + g dP / (alpha - k) then (degrees C)
+    mem_d = np.empty((N, N))       # d = L - Tinf then (degrees C)
+    mem_iA = np.empty((N, N))      # 1 / A, 1 / d then
+    mem_id = np.empty((N, N))
     fresh = np.zeros(N, dtype=np.int8)  # open: not looked at since its opening
     rs = rng[r]
     xs = np.empty(N)          # states at the switching instant
@@ -306,11 +361,13 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         inv_r[q] = 1.0 / (alpha - k)
         far[q] = abs(alpha - k) >= 0.5 * max(alpha, abs(k))
     msum = 0.0
+    n_open = 0
     for q in range(N):
         e = cs[q, CASE_EPS]
         tref[q] = t_now
         Tref[q] = Tr[q]
         if Vr[q]:
+            n_open += 1
             msum += cs[q, CASE_M]
             Lv[q] = cs[q, CASE_TL] - lev[q] if e > 0.0 else cs[q, CASE_TL]
         else:
@@ -343,10 +400,27 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             L = Lv[q]
             opening = fresh[q] != 0
             fresh[q] = 0
-            x0 = -INF
+            A = 0.0
+            d = 0.0
             if tx[q] == -INF:
-                x0 = _slow_cross(T0, kq, gq, fq, Pinf, dP, alpha, L, ikq, irq)
-                guess = s_open[q] + (x0 - s_slow[q]) if s_open[q] > -INF and x0 > -INF else -INF
+                # The transient-free flow Tinf + A exp(-k s) crosses L at log(A / d) / k.
+                Tinf = (gq * Pinf + fq) * ikq
+                A = T0 - Tinf + gq * dP * irq
+                d = L - Tinf
+                ms = mem_s[q, n_open - 1]
+                if ms > -INF:
+                    xa = (A - mem_A[q, n_open - 1]) * mem_iA[q, n_open - 1]
+                    xd = (d - mem_d[q, n_open - 1]) * mem_id[q, n_open - 1]
+                    if abs(xa) < 0.015625 and abs(xd) < 0.015625:
+                        guess = ms + ((xa - xd) - 0.5 * (xa * xa - xd * xd)
+                                      + (xa * xa * xa - xd * xd * xd) * (1.0 / 3.0)) * ikq
+                    else:
+                        guess = ms + math.log((A * mem_iA[q, n_open - 1])
+                                              * (mem_d[q, n_open - 1] / d)) * ikq
+                elif A > d > 0.0:
+                    guess = math.log(A / d) * ikq
+                else:
+                    guess = -INF
             else:
                 # The crossing found in the previous mode is an excellent first guess.
                 guess = tx[q] - (t_now + tc)
@@ -371,15 +445,14 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 if s_fast == INF:
                     s = INF  # even the fastest frozen flow never gets there
                 else:
-                    s_slw = frozen_cross_inv(T0, kq, ikq, max(forcing0, forcing_inf), L, -1.0)
-                    if s_slw == INF:
-                        s = open_cross(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, 0.0)
-                    else:
-                        s = halley_bracketed(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, s_fast,
-                                             s_slw, guess, ikq, irq, fq_far)
-            if opening and x0 > -INF and s < INF:
-                s_open[q] = s
-                s_slow[q] = x0
+                    s = halley_lazy(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, s_fast,
+                                    max(forcing0, forcing_inf), guess, ikq, irq, fq_far)
+            if opening and s < INF and A > 0.0 and d > 0.0:
+                mem_s[q, n_open - 1] = s
+                mem_A[q, n_open - 1] = A
+                mem_d[q, n_open - 1] = d
+                mem_iA[q, n_open - 1] = 1.0 / A
+                mem_id[q, n_open - 1] = 1.0 / d
             tx[q] = t_now + (tc + s)
             sx[q] = s
             if s < s_best:
@@ -469,6 +542,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             v = 1 - Vr[q]
             Vr[q] = v
             msum += cs[q, CASE_M] if v else -cs[q, CASE_M]
+            n_open += 1 if v else -1
             counts[r, CNT_J] += 1
             e = cs[q, CASE_EPS]
             U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, e, rs)
