@@ -15,20 +15,26 @@ saves; a scan over two cases needs none of it (``docs/performance.md``, "Against
 loop"). Per switching event:
 
 * **Closed valves** switch at a time that does not depend on P: the crossing of the closed
-  flow (closed form, :func:`refsync.kernels.flows.closed_cross_up`) is computed once, when
-  the valve closes (or at the start of a call), and kept relative to the valve's stored
-  state. Their temperature is evaluated only when needed (a recorded state, a sample, the
-  end of the call).
+  flow (closed form, :func:`closed_cross_up_inv`) is computed once, when the valve closes (or
+  at the start of a call), and kept relative to the valve's stored state. Their temperature
+  is evaluated only when needed (a recorded state, a sample, the end of the call).
 * **Open valves** are advanced to every event (their flow depends on P) and their crossing
-  is found again in every mode (:func:`refsync.kernels.flows.open_cross_guess`, started from
-  the crossing found in the previous mode, or at an opening from the previous opening's;
-  :func:`refsync.kernels.flows.open_cross` where the frozen-pressure bracket is not finite),
-  unless a closed valve's switching is due before the crossing of the flow with P frozen at
-  the end of its way that cools fastest (a lower bound: comparison principle), beyond the tie
-  tolerance.
-* The flow helpers called per event are numba ``inline="always"`` copies of
-  :mod:`refsync.kernels.flows`' own functions (:func:`_inlined`): the same source and
-  arithmetic, without a call per evaluation.
+  is found again in every mode by Halley steps on the closed-form flow (:func:`halley_lazy`)
+  from the crossing found in the previous mode, or at an opening from the crossing found at
+  the previous opening in the same mode, shifted by the change of the transient-free
+  crossing; the crossing of the flow with P frozen at the end of its way that cools fastest
+  bounds it from below (comparison principle) and, where a closed valve's switching is due
+  before that bound (beyond the tie tolerance), stands in for it. The other end of the
+  frozen-pressure bracket is computed only where a step needs it (under 1 % of the calls on
+  the presets), and :func:`refsync.kernels.flows.open_cross` decides where it is not finite.
+* The flow helpers called per event (:func:`open_eval`, :func:`frozen_cross_inv`,
+  :func:`halley_lazy`, ...) are numba ``inline="always"`` versions of
+  :mod:`refsync.kernels.flows`' own functions with the per-case reciprocals 1/k, 1/a,
+  1/(alpha - k) and b/a computed once per call, one division per Halley step and log1p as
+  one log (:func:`fast_log1p`): divisions were the longest links of the per-event chain. They
+  round differently from flows.py by an ulp or two and are as accurate
+  (``tests/test_small_flows.py``). flows.py's own functions, inlined (:func:`_inlined`), stay
+  importable from here for the other kernels built on this one.
 * The next switching is the least of the N times; the cases within the tie tolerance
   (``TIE_RTOL`` relative, at least ``TIE_ATOL`` s) switch at that instant, one jump each, in
   case order, each followed by its one draw (:func:`refsync.kernels.ensemble._new_level`).
@@ -251,11 +257,14 @@ def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, gu
     (:func:`halley_bracketed`'s) keep to these certified bounds; where they cannot (a point
     that cannot be placed, a step that leaves the bounds with no finite upper bound), the slow
     frozen crossing is computed and :func:`halley_bracketed` finishes on the full bracket
-    (the general search where it is not finite). On the presets the slow crossing is needed
-    in under 1 % of the calls."""
+    (the general search where it is not finite). A guess at or below ``lo`` starts at ``lo``.
+    On the paper and physical presets the slow crossing is needed in under 1 % of the calls.
+    """
     hi = INF
     x = guess
-    if lo < x < INF:
+    if -INF < x <= lo:
+        x = lo  # a guess below the lower bound: the crossing is likely close above it
+    if lo <= x < INF:
         for _ in range(4):
             T, P = open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, x)
             D = direction * (T - L)
