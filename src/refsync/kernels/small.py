@@ -510,15 +510,20 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
 
         # States at t_now + step: open valves always (their flow depends on P); closed ones
         # where recorded or switching. A valve switching at its own exact crossing is at its
-        # level by construction.
+        # level by construction. An open valve's flow gives P at the step too (the same closed
+        # form, Pinf + dP (1 + expm1(-alpha s)), to an ulp): one exp less.
+        P_step = 0.0
+        have_P = False
         for q in range(N):
             exact = switching and sx[q] == step and step > 0.0 and not record_states
             if Vr[q]:
                 if exact:
                     xs[q] = Lv[q]
                 else:
-                    xs[q] = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf,
-                                      dP, alpha, inv_k[q], inv_r[q], far[q], step)[0]
+                    xs[q], P_step = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
+                                              cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
+                                              inv_r[q], far[q], step)
+                    have_P = True
                 Tref[q] = xs[q]
             elif record_states or (switching and sx[q] - s_best <= tol):
                 if exact:
@@ -527,7 +532,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                     xs[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
                                             ((t_now - tref[q]) + (tc - cref[q])) + step)
         if step > 0.0:
-            Pn = Pinf + dP * math.exp(-alpha * step)
+            Pn = P_step if have_P else Pinf + dP * math.exp(-alpha * step)
         if not switching:
             t_new = t_stop if step == t_stop - t_now else t_now + step
             tc += step - (t_new - t_now)  # exact: t_new and t_now are close
