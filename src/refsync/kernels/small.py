@@ -108,26 +108,31 @@ def _open_temp(cs, q, T, Pinf, dP, alpha, s):
 # ---------------------------------------------------------------------------------------------
 # The flows of the per-event loop with the per-case constants' reciprocals precomputed.
 #
-# A division costs about 10 ns of latency on the development machine (benchmarks/
-# bench_plain_loop.py; 4 ns for a multiplication), and the hot path of the kernel was a chain of
-# them: -E/k and (E_k - E_a)/(alpha - k) in every flow evaluation, five in every Halley step,
-# two in every frozen-pressure crossing. Here 1/k, 1/a, 1/(alpha - k) and b/a are computed once
-# per call, the Halley step takes one division, and log1p is one log plus a correction. Each
+# A dependent division costs about 9 ns on the development machine (AMD EPYC under KVM; a C
+# loop of dependent divsd against one of multiply-adds, 2 ns), and in a perf profile of the
+# kernel about 30 % of the compiled code's samples fell just after divisions: -E/k and
+# (E_k - E_a)/(alpha - k) in every flow evaluation, five in every Halley step, two in every
+# frozen-pressure crossing. Here 1/k, 1/a, 1/(alpha - k) and b/a are computed once per call,
+# the Halley step takes one division, and log1p is one log plus a correction. Each
 # replacement rounds differently from kernels/flows.py by at most an ulp or two (x * (1/k)
 # against x / k: at most 1.5 ulp), so the events equal the event-queue and dense kernels' to
-# rounding as before (tests/test_kernel_small.py); the accuracy arguments are at each function
-# and tests/test_kernel_small.py checks each against kernels/flows.py.
+# rounding as before (tests/test_kernel_small.py); the accuracy arguments are at each
+# function, and tests/test_small_flows.py checks each against kernels/flows.py, mpmath and
+# brentq.
 
 
 @njit(inline="always")
 def fast_log1p(u):
-    """log(1 + u) for u > -1 from one ``log``: with w = fl(1 + u), the rounding error
-    e = (1 + u) - w = u - (w - 1) is exact (w - 1 is exact by Sterbenz for w in [0.5, 2], and
-    below ulp(w) / 2 where not), and log(1 + u) = log(w) + log(1 + e / w) = log(w) + e / w
-    to within (e / w)^2 / 2 < 1e-32. So the error is log's (below one ulp) plus one rounding:
-    as accurate as ``math.log1p`` (tests/test_kernel_small.py), and 25 % faster on glibc. The
-    correction is computed before the call so that its division overlaps the log (the
-    compiler keeps that order across the call)."""
+    """log(1 + u) for finite u > -1 from one ``log``. With w = fl(1 + u) and
+    e = u - (w - 1): for |u| <= 1 this is Fast2Sum (w - 1 is exact by Sterbenz, w in
+    [0.5, 2]), so e is exactly the rounding error (1 + u) - w, and log(1 + u) = log(w) +
+    log1p(e / w) = log(w) + e / w to within (e / w)^2 / 2 < 1e-32 (|e / w| < 2^-52): the
+    error is log's (below one ulp of the result, also near w = 1, where log's argument is
+    exact) plus two roundings. For u > 1, |e / w| < 2^-53 against log(w) > log 2: below an ulp
+    either way. As accurate as ``math.log1p`` (tests/test_small_flows.py: within two ulps of
+    mpmath), with a quarter less latency on glibc (24 against 32 ns in a dependent C loop on
+    the development machine). The correction comes before the call so that its division
+    overlaps the log."""
     w = 1.0 + u
     corr = (u - (w - 1.0)) / w
     return math.log(w) + corr
