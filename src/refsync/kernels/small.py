@@ -15,20 +15,26 @@ saves; a scan over two cases needs none of it (``docs/performance.md``, "Against
 loop"). Per switching event:
 
 * **Closed valves** switch at a time that does not depend on P: the crossing of the closed
-  flow (closed form, :func:`refsync.kernels.flows.closed_cross_up`) is computed once, when
-  the valve closes (or at the start of a call), and kept relative to the valve's stored
-  state. Their temperature is evaluated only when needed (a recorded state, a sample, the
-  end of the call).
+  flow (closed form, :func:`closed_cross_up_inv`) is computed once, when the valve closes (or
+  at the start of a call), and kept relative to the valve's stored state. Their temperature
+  is evaluated only when needed (a recorded state, a sample, the end of the call).
 * **Open valves** are advanced to every event (their flow depends on P) and their crossing
-  is found again in every mode (:func:`refsync.kernels.flows.open_cross_guess`, started from
-  the crossing found in the previous mode, or at an opening from the previous opening's;
-  :func:`refsync.kernels.flows.open_cross` where the frozen-pressure bracket is not finite),
-  unless a closed valve's switching is due before the crossing of the flow with P frozen at
-  the end of its way that cools fastest (a lower bound: comparison principle), beyond the tie
-  tolerance.
-* The flow helpers called per event are numba ``inline="always"`` copies of
-  :mod:`refsync.kernels.flows`' own functions (:func:`_inlined`): the same source and
-  arithmetic, without a call per evaluation.
+  is found again in every mode by Halley steps on the closed-form flow (:func:`halley_lazy`)
+  from the crossing found in the previous mode, or at an opening from the crossing found at
+  the previous opening in the same mode, shifted by the change of the transient-free
+  crossing; the crossing of the flow with P frozen at the end of its way that cools fastest
+  bounds it from below (comparison principle) and, where a closed valve's switching is due
+  before that bound (beyond the tie tolerance), stands in for it. The other end of the
+  frozen-pressure bracket is computed only where a step needs it (under 1 % of the calls on
+  the presets), and :func:`refsync.kernels.flows.open_cross` decides where it is not finite.
+* The flow helpers called per event (:func:`open_eval`, :func:`frozen_cross_inv`,
+  :func:`halley_lazy`, ...) are numba ``inline="always"`` versions of
+  :mod:`refsync.kernels.flows`' own functions with the per-case reciprocals 1/k, 1/a,
+  1/(alpha - k) and b/a computed once per call, one division per Halley step and log1p as
+  one log (:func:`fast_log1p`): divisions were the longest links of the per-event chain. They
+  round differently from flows.py by an ulp or two and are as accurate
+  (``tests/test_small_flows.py``). flows.py's own functions, inlined (:func:`_inlined`), stay
+  importable from here for the other kernels built on this one.
 * The next switching is the least of the N times; the cases within the tie tolerance
   (``TIE_RTOL`` relative, at least ``TIE_ATOL`` s) switch at that instant, one jump each, in
   case order, each followed by its one draw (:func:`refsync.kernels.ensemble._new_level`).
@@ -70,7 +76,8 @@ def _inlined(module, names):
     12 % of the kernel's time (docs/performance.md, "Against a plain C loop")."""
     scope = dict(vars(module))
     for name in names:
-        py = getattr(module, name).py_func
+        py = getattr(module, name)
+        py = getattr(py, "py_func", py)  # the plain function under NUMBA_DISABLE_JIT
         scope[name] = njit(inline="always")(types.FunctionType(py.__code__, scope, name,
                                                                py.__defaults__, py.__closure__))
     return [scope[name] for name in names]
@@ -98,16 +105,208 @@ def _open_temp(cs, q, T, Pinf, dP, alpha, s):
     return open_state(T, cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf, dP, alpha, s)[0]
 
 
-@njit(cache=True)
-def _slow_cross(T0, k, g, f, Pinf, dP, alpha, L):
-    """The open valve's crossing of L (s) with the pressure transient dropped:
-    T(s) = Tinf + A exp(-k s) + B exp(-alpha s) without the B term; -inf where it has none.
-    The starting point of :func:`refsync.kernels.flows.open_cross_guess` by default."""
-    if not (k > 0.0 and k != alpha):
-        return -INF
-    Tinf = (g * Pinf + f) / k
-    q = (T0 - Tinf - g * dP / (k - alpha)) / (L - Tinf)
-    return math.log(q) / k if q > 1.0 else -INF
+# ---------------------------------------------------------------------------------------------
+# The flows of the per-event loop with the per-case constants' reciprocals precomputed.
+#
+# A dependent division costs about 9 ns on the development machine (AMD EPYC under KVM; a C
+# loop of dependent divsd against one of multiply-adds, 2 ns), and in a perf profile of the
+# kernel about 30 % of the compiled code's samples fell just after divisions: -E/k and
+# (E_k - E_a)/(alpha - k) in every flow evaluation, five in every Halley step, two in every
+# frozen-pressure crossing. Here 1/k, 1/a, 1/(alpha - k) and b/a are computed once per call,
+# the Halley step takes one division, and log1p is one log plus a correction. Each
+# replacement rounds differently from kernels/flows.py by at most an ulp or two (x * (1/k)
+# against x / k: at most 1.5 ulp), so the events equal the event-queue and dense kernels' to
+# rounding as before (tests/test_kernel_small.py); the accuracy arguments are at each
+# function, and tests/test_small_flows.py checks each against kernels/flows.py, mpmath and
+# brentq.
+
+
+@njit(inline="always")
+def fast_log1p(u):
+    """log(1 + u) for finite u > -1 from one ``log``. With w = fl(1 + u) and
+    e = u - (w - 1): for |u| <= 1 this is Fast2Sum (w - 1 is exact by Sterbenz, w in
+    [0.5, 2]), so e is exactly the rounding error (1 + u) - w, and log(1 + u) = log(w) +
+    log1p(e / w) = log(w) + e / w to within (e / w)^2 / 2 < 1e-32 (|e / w| < 2^-52): the
+    error is log's (below one ulp of the result, also near w = 1, where log's argument is
+    exact) plus two roundings. For u > 1, |e / w| < 2^-53 against log(w) > log 2: below an ulp
+    either way. As accurate as ``math.log1p`` (tests/test_small_flows.py: within two ulps of
+    mpmath), with a quarter less latency on glibc (24 against 32 ns in a dependent C loop on
+    the development machine). The correction comes before the call so that its division
+    overlaps the log."""
+    w = 1.0 + u
+    corr = (u - (w - 1.0)) / w
+    return math.log(w) + corr
+
+
+@njit(inline="always")
+def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
+    """:func:`refsync.kernels.flows.closed_cross_up` with 1/a and b/a (``Tsat``, degrees C)
+    given: the first s >= 0 with T(s) >= L (inf if never)."""
+    if T0 >= L:
+        return 0.0
+    if Tsat <= L:
+        return INF
+    return fast_log1p((L - T0) / (Tsat - L)) * inv_a
+
+
+@njit(inline="always")
+def closed_temp_inv(T0, a, Tsat, s):
+    """Closed-valve temperature s seconds after T0: T0 + expm1(-a s) (T0 - b/a), the closed
+    form of :func:`refsync.kernels.flows.temp_closed` with one transcendental call and no
+    division (the same error bound: a few ulps of max(|T0|, |b/a|))."""
+    return T0 + math.expm1(-a * s) * (T0 - Tsat)
+
+
+@njit(inline="always")
+def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
+    """(T(s), P(s)) of the open-valve flow: :func:`refsync.kernels.flows.open_state` with
+    1/k (``inv_k``) and 1/(alpha - k) (``inv_r``) given; ``far`` says |alpha - k| >=
+    max(alpha, |k|) / 2 (elsewhere open_state's own branches)."""
+    if not far:
+        return open_state(T0, k, g, f, Pinf, dP, alpha, s)
+    x = k * s
+    if abs(x) < 1e-9:
+        em1 = -x * (1.0 - 0.5 * x)
+        phik = s * (1.0 - 0.5 * x)
+    else:
+        em1 = math.expm1(-x)
+        phik = -em1 * inv_k
+    ea = math.expm1(-alpha * s)
+    ps = (em1 - ea) * inv_r
+    T = T0 * (1.0 + em1) + (g * Pinf + f) * phik + g * dP * ps
+    return T, Pinf + dP * (1.0 + ea)
+
+
+@njit(inline="always")
+def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
+    """:func:`refsync.kernels.flows.frozen_cross` with 1/k given (one division)."""
+    gap = L - T0
+    if not direction * gap > 0.0:
+        return 0.0
+    c = forcing - k * T0
+    if not direction * c > 0.0:
+        return INF
+    y = gap / c
+    ky = k * y
+    if ky >= 1.0:
+        return INF
+    if ky == 0.0:
+        return y
+    return -fast_log1p(-ky) * inv_k
+
+
+@njit(inline="always")
+def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, inv_k,
+                     inv_r, far):
+    """:func:`refsync.kernels.flows._newton_bracketed` with one division per step: the Halley
+    step nr / (1 - nr T2 / (2 T1)) (nr = D / D1) is D D1 / (D1^2 - D direction T2 / 2), the
+    test den > 1/2 is D1^2 - D direction T2 / 2 > D1^2 / 2, and the stopping rule
+    |T2^2 / (4 T1^2) - T3 / (6 T1)| |step|^3 <= 1e-16 (1 + s) is multiplied through by T1^2
+    (> 0 where it is tested). The same iterates up to rounding, the same bracket safeguards."""
+    if not hi > lo:
+        return hi
+    x = guess
+    if not (lo < x < hi) and k > 0.0 and k != alpha:
+        Tinf = (g * Pinf + f) * inv_k
+        A = T0 - Tinf + g * dP * inv_r
+        q = A / (L - Tinf)
+        if q > 1.0:
+            x = math.log(q) * inv_k
+    if not (lo < x < hi):
+        x = 0.5 * (lo + hi)
+    for _ in range(100):
+        T, P = open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, x)
+        D = direction * (T - L)
+        if D < 0.0:
+            lo = x
+        elif D > 0.0:
+            hi = x
+        else:
+            return x
+        if hi - lo <= 4e-16 * hi:
+            return hi
+        T1 = -k * T + g * P + f
+        D1 = direction * T1
+        xn = 0.5 * (lo + hi)
+        if D1 > 0.0:
+            P1 = -alpha * (P - Pinf)
+            T2 = -k * T1 + g * P1
+            T3 = -k * T2 - alpha * g * P1
+            sq = D1 * D1
+            den = sq - 0.5 * D * direction * T2
+            step = D * D1 / den if den > 0.5 * sq else D / D1
+            a_step = abs(step)
+            C = abs(0.25 * T2 * T2 - T3 * T1 * (1.0 / 6.0))
+            if a_step <= 1e-3 * (1.0 + x) and C * (a_step * a_step * a_step) <= \
+                    1e-16 * (1.0 + x) * sq:
+                return min(max(x - step, lo), hi)
+            if lo < x - step < hi:
+                xn = x - step
+        x = xn
+    return hi
+
+
+@njit(inline="always")
+def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, guess, inv_k,
+                inv_r, far):
+    """The first crossing of L by the open flow (direction*(T(s) - L) >= 0), as
+    :func:`refsync.kernels.flows.open_cross_guess` from a guess (s), given the crossing
+    ``lo`` of the fast frozen-pressure flow (finite), but with the slow frozen flow's crossing
+    (the upper end of the bracket, a ``log``) computed only where it is needed.
+
+    With D(s) = direction*(T(s) - L) (D(0) < 0) and at most one critical point of T, D has at
+    most two zeros, the first, z, where D rises through 0. So a point x with D(x) > 0 bounds z
+    from above (hi = x); once some hi is known, every x < hi with D(x) < 0 lies below z (one
+    zero in (0, hi)); and before that, a point with D(x) < 0 and D'(x) > 0 lies below z (past
+    the second zero D falls; where T first rises, D' < 0 too). Halley steps from the guess
+    (:func:`halley_bracketed`'s) keep to these certified bounds; where they cannot (a point
+    that cannot be placed, a step that leaves the bounds with no finite upper bound), the slow
+    frozen crossing is computed and :func:`halley_bracketed` finishes on the full bracket
+    (the general search where it is not finite). A guess at or below ``lo`` starts at ``lo``.
+    On the paper and physical presets the slow crossing is needed in under 1 % of the calls.
+    """
+    hi = INF
+    x = guess
+    if -INF < x <= lo:
+        x = lo  # a guess below the lower bound: the crossing is likely close above it
+    if lo <= x < INF:
+        for _ in range(4):
+            T, P = open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, x)
+            D = direction * (T - L)
+            T1 = -k * T + g * P + f
+            D1 = direction * T1
+            if D > 0.0:
+                hi = x
+            elif D < 0.0:
+                if hi == INF and not D1 > 0.0:
+                    break  # x cannot be placed against the crossing
+                lo = x
+            else:
+                return x
+            if hi < INF and hi - lo <= 4e-16 * hi:
+                return hi
+            if not D1 > 0.0:
+                break  # bisection needs the full bracket
+            P1 = -alpha * (P - Pinf)
+            T2 = -k * T1 + g * P1
+            T3 = -k * T2 - alpha * g * P1
+            sq = D1 * D1
+            den = sq - 0.5 * D * direction * T2
+            step = D * D1 / den if den > 0.5 * sq else D / D1
+            a_step = abs(step)
+            C = abs(0.25 * T2 * T2 - T3 * T1 * (1.0 / 6.0))
+            if a_step <= 1e-3 * (1.0 + x) and C * (a_step * a_step * a_step) <= \
+                    1e-16 * (1.0 + x) * sq:
+                return min(max(x - step, lo), hi)
+            xn = x - step
+            if not (lo < xn < hi):
+                break
+            x = xn
+    s_slow = frozen_cross_inv(T0, k, inv_k, slow_forcing, L, direction)
+    if s_slow == INF:
+        return open_cross(T0, k, g, f, Pinf, dP, alpha, L, direction, 0.0)
+    return halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, min(hi, s_slow),
+                            x, inv_k, inv_r, far)
 
 
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
@@ -145,32 +344,56 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     scr = np.empty(N)         # closed: crossing time relative to tref, s
     sx = np.empty(N)          # switching time relative to t_now, s
     tx = np.full(N, -INF)     # open: the crossing found in the previous mode (absolute s)
-    # At an opening, the crossing found at the case's previous opening, shifted by the change
-    # of the transient-free crossing since then, starts the iteration: two evaluations of the
-    # flow instead of three on the presets (the transient-free crossing alone is 50 % off).
-    s_open = np.full(N, -INF)  # crossing found at the previous opening, s after it
-    s_slow = np.full(N, -INF)  # the transient-free crossing then, s
+    # At an opening, the crossing found at the case's previous opening with as many other
+    # valves open (the same mode, for equal m), shifted by the change of the transient-free
+    # crossing log(A / d) / k since then, starts the iteration (the transient-free crossing
+    # alone is 50 % off; the previous opening in another mode 2 s off in a third of the
+    # openings of the paper preset, one flow evaluation more). The shift is log(A / A') / k -
+    # log(d / d') / k, from three terms of the series of log(1 + x) where |x| < 1/64 (error
+    # below x^4 / 4 / k: a guess within 1e-4 s), else from one log.
+    mem_s = np.full((N, N), -INF)  # [q, other open valves]: crossing found then, s after it
+    mem_A = np.empty((N, N))       # A = T0 - Tinf + g dP / (alpha - k) then (degrees C)
+    mem_d = np.empty((N, N))       # d = L - Tinf then (degrees C)
+    mem_iA = np.empty((N, N))      # 1 / A, 1 / d then
+    mem_id = np.empty((N, N))
     fresh = np.zeros(N, dtype=np.int8)  # open: not looked at since its opening
     rs = rng[r]
     xs = np.empty(N)          # states at the switching instant
+    # Per-case constants of the flows (see "The flows of the per-event loop" above).
+    inv_alpha = 1.0 / alpha  # s
+    inv_a = np.empty(N)       # 1/a, s
+    tsat = np.empty(N)        # b/a: where the closed flow tends, degrees C
+    inv_k = np.empty(N)       # 1/k, s
+    inv_r = np.empty(N)       # 1/(alpha - k), s
+    far = np.empty(N, dtype=np.bool_)  # |alpha - k| >= max(alpha, |k|) / 2
+    for q in range(N):
+        a = cs[q, CASE_A]
+        k = cs[q, CASE_K]
+        inv_a[q] = 1.0 / a
+        tsat[q] = cs[q, CASE_B] / a
+        inv_k[q] = 1.0 / k
+        inv_r[q] = 1.0 / (alpha - k)
+        far[q] = abs(alpha - k) >= 0.5 * max(alpha, abs(k))
     msum = 0.0
+    n_open = 0
     for q in range(N):
         e = cs[q, CASE_EPS]
         tref[q] = t_now
         Tref[q] = Tr[q]
         if Vr[q]:
+            n_open += 1
             msum += cs[q, CASE_M]
             Lv[q] = cs[q, CASE_TL] - lev[q] if e > 0.0 else cs[q, CASE_TL]
         else:
             Lv[q] = cs[q, CASE_TU] + lev[q] if e > 0.0 else cs[q, CASE_TU]
-            scr[q] = closed_cross_up(Tr[q], cs[q, CASE_A], cs[q, CASE_B], Lv[q])
+            scr[q] = closed_cross_up_inv(Tr[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
 
     zero_steps = 0
     while t_now < t_stop:
         if (record_events and ev_count[r] + N > ev_cap) or (fold_events and fold_room(r, fold) < N):
             counts[r, CNT_STATUS] = BUFFER_FULL
             break
-        Pinf = (beta + msum) / alpha
+        Pinf = (beta + msum) * inv_alpha
         dP = Pn - Pinf
         s_best = INF
         for q in range(N):
@@ -184,30 +407,66 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             kq = cs[q, CASE_K]
             gq = cs[q, CASE_G]
             fq = cs[q, CASE_F]
+            ikq = inv_k[q]
+            irq = inv_r[q]
+            fq_far = far[q]
+            T0 = Tref[q]
+            L = Lv[q]
             opening = fresh[q] != 0
             fresh[q] = 0
-            x0 = -INF
+            A = 0.0
+            d = 0.0
             if tx[q] == -INF:
-                x0 = _slow_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q])
-                guess = s_open[q] + (x0 - s_slow[q]) if s_open[q] > -INF and x0 > -INF else -INF
+                # The transient-free flow Tinf + A exp(-k s) crosses L at log(A / d) / k.
+                Tinf = (gq * Pinf + fq) * ikq
+                A = T0 - Tinf + gq * dP * irq
+                d = L - Tinf
+                ms = mem_s[q, n_open - 1]
+                if ms > -INF:
+                    xa = (A - mem_A[q, n_open - 1]) * mem_iA[q, n_open - 1]
+                    xd = (d - mem_d[q, n_open - 1]) * mem_id[q, n_open - 1]
+                    if abs(xa) < 0.015625 and abs(xd) < 0.015625:
+                        guess = ms + ((xa - xd) - 0.5 * (xa * xa - xd * xd)
+                                      + (xa * xa * xa - xd * xd * xd) * (1.0 / 3.0)) * ikq
+                    else:
+                        guess = ms + math.log((A * mem_iA[q, n_open - 1])
+                                              * (mem_d[q, n_open - 1] / d)) * ikq
+                elif A > d > 0.0:
+                    guess = math.log(A / d) * ikq
+                else:
+                    guess = -INF
             else:
                 # The crossing found in the previous mode is an excellent first guess.
                 guess = tx[q] - (t_now + tc)
-            if s_best < INF and (not guess > -INF or guess >= s_best):
-                # A switching is due before the crossing is likely to come: the flow with P
-                # frozen at the end of its way that cools fastest bounds the crossing from
-                # below (comparison principle); beyond the tie tolerance it need not be found.
-                lb = frozen_cross(Tref[q], kq, min(gq * Pn, gq * Pinf) + fq, Lv[q], -1.0)
-                lb -= LB_ABS + LB_REL * lb
-                if lb > s_best + max(TIE_ATOL, TIE_RTOL * s_best):
-                    sx[q] = lb
-                    continue
-            s = open_cross_guess(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, guess)
-            if s == -1.0:
-                s = open_cross(Tref[q], kq, gq, fq, Pinf, dP, alpha, Lv[q], -1.0, 0.0)
-            if opening and x0 > -INF and s < INF:
-                s_open[q] = s
-                s_slow[q] = x0
+            # The open flow's crossing (flows.open_cross_guess, direction -1: cooling to L),
+            # bracketed by the flows with P frozen at either end of its way (comparison
+            # principle): P0 = P(0) cools fastest where g P0 <= g Pinf.
+            if T0 <= L:
+                s = 0.0
+            else:
+                P0 = Pinf + dP
+                forcing0 = gq * P0 + fq
+                forcing_inf = gq * Pinf + fq
+                s_fast = frozen_cross_inv(T0, kq, ikq, min(forcing0, forcing_inf), L, -1.0)
+                if s_best < INF and (not guess > -INF or guess >= s_best):
+                    # A switching is due before the crossing is likely to come: the fast
+                    # frozen flow's crossing bounds it from below; beyond the tie tolerance it
+                    # need not be found.
+                    lb = s_fast - (LB_ABS + LB_REL * s_fast)
+                    if lb > s_best + max(TIE_ATOL, TIE_RTOL * s_best):
+                        sx[q] = lb
+                        continue
+                if s_fast == INF:
+                    s = INF  # even the fastest frozen flow never gets there
+                else:
+                    s = halley_lazy(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, s_fast,
+                                    max(forcing0, forcing_inf), guess, ikq, irq, fq_far)
+            if opening and s < INF and A > 0.0 and d > 0.0:
+                mem_s[q, n_open - 1] = s
+                mem_A[q, n_open - 1] = A
+                mem_d[q, n_open - 1] = d
+                mem_iA[q, n_open - 1] = 1.0 / A
+                mem_id[q, n_open - 1] = 1.0 / d
             tx[q] = t_now + (tc + s)
             sx[q] = s
             if s < s_best:
@@ -242,10 +501,13 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 c = sm_count[r]
                 for q in range(N):
                     if Vr[q]:
-                        sm_x[r, c, q] = _open_temp(cs, q, Tref[q], Pinf, dP, alpha, s)
+                        sm_x[r, c, q] = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
+                                                  cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
+                                                  inv_r[q], far[q], s)[0]
                     else:
-                        sm_x[r, c, q] = _closed_temp(cs, q, Tref[q], ((t_now - tref[q])
-                                                                      + (tc - cref[q])) + s)
+                        sm_x[r, c, q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                                        ((t_now - tref[q]) + (tc - cref[q]))
+                                                        + s)
                     sm_v[r, c, q] = Vr[q]
                 sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
                 sm_count[r] = c + 1
@@ -253,20 +515,29 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
 
         # States at t_now + step: open valves always (their flow depends on P); closed ones
         # where recorded or switching. A valve switching at its own exact crossing is at its
-        # level by construction.
+        # level by construction. An open valve's flow gives P at the step too (the same closed
+        # form, Pinf + dP (1 + expm1(-alpha s)), to an ulp): one exp less.
+        P_step = 0.0
+        have_P = False
         for q in range(N):
             exact = switching and sx[q] == step and step > 0.0 and not record_states
             if Vr[q]:
-                xs[q] = Lv[q] if exact else _open_temp(cs, q, Tref[q], Pinf, dP, alpha, step)
+                if exact:
+                    xs[q] = Lv[q]
+                else:
+                    xs[q], P_step = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
+                                              cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
+                                              inv_r[q], far[q], step)
+                    have_P = True
                 Tref[q] = xs[q]
             elif (record_states and record_events) or (switching and sx[q] - s_best <= tol):
                 if exact:
                     xs[q] = Lv[q]
                 else:
-                    xs[q] = _closed_temp(cs, q, Tref[q], ((t_now - tref[q]) + (tc - cref[q]))
-                                         + step)
+                    xs[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                            ((t_now - tref[q]) + (tc - cref[q])) + step)
         if step > 0.0:
-            Pn = Pinf + dP * math.exp(-alpha * step)
+            Pn = P_step if have_P else Pinf + dP * math.exp(-alpha * step)
         if not switching:
             t_new = t_stop if step == t_stop - t_now else t_now + step
             tc += step - (t_new - t_now)  # exact: t_new and t_now are close
@@ -290,6 +561,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             v = 1 - Vr[q]
             Vr[q] = v
             msum += cs[q, CASE_M] if v else -cs[q, CASE_M]
+            n_open += 1 if v else -1
             counts[r, CNT_J] += 1
             e = cs[q, CASE_EPS]
             U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, e, rs)
@@ -303,7 +575,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 Lv[q] = cs[q, CASE_TU] + U if e > 0.0 else cs[q, CASE_TU]
                 tref[q] = t_now
                 cref[q] = tc
-                scr[q] = closed_cross_up(xs[q], cs[q, CASE_A], cs[q, CASE_B], Lv[q])
+                scr[q] = closed_cross_up_inv(xs[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
             if record_events:
                 record_event(r, t_now, counts[r, CNT_J], q, v, 0, xs, Pn, record_states,
                              ev_real, ev_int, ev_count)
@@ -317,7 +589,8 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
         if Vr[q]:
             Tr[q] = Tref[q]
         else:
-            Tr[q] = _closed_temp(cs, q, Tref[q], (t_now - tref[q]) + (tc - cref[q]))
+            Tr[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                    (t_now - tref[q]) + (tc - cref[q]))
     xr[N] = Pn
     clock_state[r, CLK_T] = t_now
     if t_now >= t_end:
