@@ -66,6 +66,7 @@ def profile(full: bool) -> dict:
     import_s = time.perf_counter() - t_import
 
     spans = []
+    top = []
 
     class Listener(event.Listener):
         def __init__(self):
@@ -84,6 +85,8 @@ def profile(full: bool) -> dict:
             disp = ev.data["dispatcher"]
             name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}"
             spans.append((name, total - nested, total_cpu - nested_cpu))
+            if not self.stack:  # a compilation the command asked for (callees included)
+                top.append((name, total, total_cpu))
 
     listener = Listener()
     started = time.perf_counter()
@@ -104,7 +107,9 @@ def profile(full: bool) -> dict:
                    for k, (n, s, c) in per.items()), key=lambda r: -r["own_compile_cpu_s"])
     return {"command": " ".join(command(full, "DIR")), "import_refsync_s": import_s,
             "wall_s": wall, "cpu_s": cpu, "compile_s": sum(r["own_compile_s"] for r in rows),
-            "compile_cpu_s": sum(r["own_compile_cpu_s"] for r in rows), "functions": rows}
+            "compile_cpu_s": sum(r["own_compile_cpu_s"] for r in rows), "functions": rows,
+            "top_level": [{"function": k, "compile_s": s, "compile_cpu_s": c}
+                          for k, s, c in top]}
 
 
 def kernel_compile(intensity: bool = True) -> dict:
@@ -167,8 +172,11 @@ def main():
         res = profile(args.full)
         print(f"{res['command']}: wall {res['wall_s']:.1f} s (cold; CPU {res['cpu_s']:.1f} s),"
               f" compile {res['compile_s']:.1f} s (CPU {res['compile_cpu_s']:.1f} s),"
-              f" import refsync {res['import_refsync_s']:.1f} s; per function: own compile"
-              " CPU s (wall s), signatures")
+              f" import refsync {res['import_refsync_s']:.1f} s")
+        print("compilations the command started (callees included), in order: CPU s (wall s)")
+        for r in res["top_level"]:
+            print(f"  {r['compile_cpu_s']:7.2f} ({r['compile_s']:6.2f})  {r['function']}")
+        print("per function: own compile CPU s (wall s), signatures")
         for r in res["functions"][:args.top]:
             print(f"  {r['own_compile_cpu_s']:7.2f} ({r['own_compile_s']:6.2f})  {r['signatures']:2d}"
                   f"  {r['function']}")

@@ -267,7 +267,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     dt = float(noise.dt or 0.0)
     sdt = float(sample_dt or 0.0)
     times = np.array([t0, t_end, dt, sdt], dtype=np.float64)
-    K.init_remedy(control, noise_state, rng)
+    if control[LY.CTRL_REMEDY] == LY.REM_DITHER:  # the only remedy drawing at the start
+        K.init_remedy(control, noise_state, rng)  # (compiled only then: 0.5 s cold)
     K.init_levels(method, clock, cases, x, valve, noise_state, rng)
     use_queue = _use_queue_kernel(method, clock, eps, has_rack, remedy)
     use_small = use_queue and _use_small_kernel(method, clock, eps, N, has_rack, remedy)

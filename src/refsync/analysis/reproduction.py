@@ -369,6 +369,7 @@ def reproduce_figure4(config: ReproductionConfig | None = None, progress=None) -
     from ..model.presets import preset
     from ..noise.thickening import NoiseSpec
     from ..simulation import simulate
+    from .cold_start import overlapped
     from .intensity import default_bounds, dense_trajectory, intensity_planes
     from .levels import peak_levels
     from .orbit import find_orbit
@@ -385,6 +386,15 @@ def reproduce_figure4(config: ReproductionConfig | None = None, progress=None) -
 
     t0 = time.perf_counter()
     plant = preset(cfg.preset)
+    noise = NoiseSpec(epsilon=cfg.epsilon, clock=cfg.clock)
+    # On an empty numba cache a child process compiles the simulation kernels while this one
+    # compiles the intensity kernels (analysis/cold_start.py); the orbit and the peak levels
+    # simulate, so they come after.
+    with overlapped(plant, noise) as compiling:
+        lap("compile_ahead", t0)
+        tw = time.perf_counter()
+        compiling.wait()
+        lap("compile_wait", tw)
     orbit = find_orbit(plant)
     levels = peak_levels(plant, orbit)
     start = orbit_start(plant, orbit)
@@ -397,7 +407,6 @@ def reproduce_figure4(config: ReproductionConfig | None = None, progress=None) -
         f"peak levels {levels.sync:.3f} / {levels.single:.3f} bar")
 
     t0 = time.perf_counter()
-    noise = NoiseSpec(epsilon=cfg.epsilon, clock=cfg.clock)
     run = simulate(plant, cfg.t_end, [start], noise=noise, n=cfg.n, seed=cfg.seed,
                    threads=cfg.threads, sample_dt=cfg.sample_dt, progress=False)
     lap("simulate_fig4", t0)

@@ -165,6 +165,43 @@ def _root(c, N, level, lo, hi, v_lo, d_lo, step_tol, X0, V, cases, Pinf, dP, alp
     return x, d
 
 
+# The edges crossed between two values: np.searchsorted's counts, written out. numba's
+# np.searchsorted is generic over the dtype and compiles comparison helpers for complex
+# numbers too: 1.4 s of the intensity kernels' cold compilation (benchmarks/cold_start.py
+# --profile) for two binary searches.
+@njit(cache=True)
+def _count_le(edges, v):
+    """The number of the (ascending) edges <= v: ``np.searchsorted(edges, v, side="right")``
+    (NaN sorts above every edge, as in numpy)."""
+    lo = 0
+    hi = edges.shape[0]
+    if v != v:
+        return hi
+    while lo < hi:
+        m = (lo + hi) >> 1
+        if edges[m] <= v:
+            lo = m + 1
+        else:
+            hi = m
+    return lo
+
+
+@njit(cache=True)
+def _count_lt(edges, v):
+    """The number of the (ascending) edges < v: ``np.searchsorted(edges, v, side="left")``."""
+    lo = 0
+    hi = edges.shape[0]
+    if v != v:
+        return hi
+    while lo < hi:
+        m = (lo + hi) >> 1
+        if edges[m] < v:
+            lo = m + 1
+        else:
+            hi = m
+    return lo
+
+
 @njit(cache=True)
 def _crossings(c, N, s0, s1, edges, X0, V, cases, Pinf, dP, alpha, buf, bufc):
     """Times in (s0, s1) at which coordinate c crosses a cell edge, ascending, into buf, and
@@ -190,8 +227,8 @@ def _crossings(c, N, s0, s1, edges, X0, V, cases, Pinf, dP, alpha, buf, bufc):
         tol = 1e-9 * (hi - lo)
         prev = lo
         if v1 > v0:
-            i0 = np.searchsorted(edges, v0, side="right")
-            i1 = min(np.searchsorted(edges, v1, side="left"), ne)
+            i0 = _count_le(edges, v0)
+            i1 = min(_count_lt(edges, v1), ne)
             for q in range(i0, i1):
                 prev, d0 = _root(c, N, edges[q], prev, hi, v0, d0, tol, X0, V, cases,
                                  Pinf, dP, alpha)
@@ -200,8 +237,8 @@ def _crossings(c, N, s0, s1, edges, X0, V, cases, Pinf, dP, alpha, buf, bufc):
                 bufc[n] = q
                 n += 1
         elif v1 < v0:
-            i0 = np.searchsorted(edges, v1, side="right")
-            i1 = min(np.searchsorted(edges, v0, side="left"), ne)
+            i0 = _count_le(edges, v1)
+            i1 = min(_count_lt(edges, v0), ne)
             for q in range(i1 - 1, i0 - 1, -1):
                 prev, d0 = _root(c, N, edges[q], prev, hi, v0, d0, tol, X0, V, cases,
                                  Pinf, dP, alpha)
@@ -443,8 +480,8 @@ def _fcrossings(A, B, r, C, alpha, s0, s1, edges, buf, bufc):
         tol = 1e-9 * (hi - lo)
         prev = lo
         if v1 > v0:
-            i0 = np.searchsorted(edges, v0, side="right")
-            i1 = min(np.searchsorted(edges, v1, side="left"), ne)
+            i0 = _count_le(edges, v0)
+            i1 = min(_count_lt(edges, v1), ne)
             for q in range(i0, i1):
                 prev, d0 = _froot(A, B, r, C, alpha, edges[q], prev, hi, v0, d0, tol)
                 v0 = edges[q]
@@ -452,8 +489,8 @@ def _fcrossings(A, B, r, C, alpha, s0, s1, edges, buf, bufc):
                 bufc[n] = q
                 n += 1
         elif v1 < v0:
-            i0 = np.searchsorted(edges, v1, side="right")
-            i1 = min(np.searchsorted(edges, v0, side="left"), ne)
+            i0 = _count_le(edges, v1)
+            i1 = min(_count_lt(edges, v0), ne)
             for q in range(i1 - 1, i0 - 1, -1):
                 prev, d0 = _froot(A, B, r, C, alpha, edges[q], prev, hi, v0, d0, tol)
                 v0 = edges[q]

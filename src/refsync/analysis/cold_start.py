@@ -1,0 +1,195 @@
+"""The first run of ``refsync reproduce`` on an empty numba cache: its kernels compiled in two
+processes at once.
+
+Why: numba compiles a kernel when it is first called, in the calling process, one after the
+other; compilation holds the GIL (threads do not help), so on a machine with two cores one of
+them idles while the Quickstart compiles. The simulation kernel
+(:func:`refsync.kernels.small.run_one_small` with its callees, the noise's first draws) is
+needed first and costs the most; the curve-intensity kernels
+(:mod:`refsync.kernels.intensity`) and the summaries' window close come later and do not
+depend on it. So :func:`overlapped` forks a child process that compiles the simulation
+kernels by a one-second simulation of the same kind (:func:`compile_simulation`; numba
+writes them to its cache), while this process compiles the intensity kernels on a small
+synthetic run (:func:`compile_analysis`: the same functions, the same argument types) and
+imports the plotting modules; :meth:`ColdStart.wait` then waits for the child, and the first
+simulation here (the orbit's) loads the kernels from the cache. The two processes compile
+a few small flow helpers both (``kernels/flows.py``), with the same signatures: they write
+the same cache entries.
+
+Only where it pays and is safe: Linux (``fork``: the child starts with every module already
+imported, and gives nothing back but the cache files), no other thread running in this
+process (forking a threaded process can deadlock the child), numba's caching not disabled,
+and the simulation kernel not in the cache yet. Otherwise nothing is forked and every kernel
+compiles when it is first called, as before; the environment variable
+``REFSYNC_COLD_OVERLAP=0`` turns the overlap off (benchmarks/cold_start.py compares). The
+results are the same either way: the same kernels run, only compiled elsewhere
+(``tests/test_reproduce.py``). A child that fails or takes longer than ``WAIT_S`` seconds
+costs nothing but its time: this process then compiles what is missing itself.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+WAIT_S = 600.0  # s; a child still compiling then is stopped (this process compiles instead)
+ENV_SWITCH = "REFSYNC_COLD_OVERLAP"
+
+
+def cached(dispatcher) -> bool:
+    """Whether numba's cache holds a compiled version of ``dispatcher`` (a ``@njit(cache=True)``
+    function) for its current source. False where it cannot tell."""
+    try:
+        return bool(dispatcher._cache._cache_file._load_index())
+    except Exception:  # numba internals: any surprise means "compile as usual"
+        return False
+
+
+def _fork_possible() -> bool:
+    return (sys.platform.startswith("linux") and hasattr(os, "fork")
+            and threading.active_count() == 1
+            and os.environ.get(ENV_SWITCH, "1") != "0"
+            and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0"))
+
+
+class ColdStart:
+    """A forked child compiling kernels into numba's cache (or none: ``pid`` None)."""
+
+    def __init__(self, pid: int | None):
+        self.pid = pid
+        self.status = None  # the child's exit status once waited for
+
+    @property
+    def active(self) -> bool:
+        return self.pid is not None
+
+    def wait(self, timeout: float = WAIT_S) -> None:
+        """Wait for the child (at most ``timeout`` s, then stop it)."""
+        if self.pid is None or self.status is not None:
+            return
+        deadline = time.monotonic() + timeout
+        while True:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.status = status
+                return
+            if time.monotonic() > deadline:
+                self.stop()
+                return
+            time.sleep(0.02)
+
+    def stop(self) -> None:
+        """Stop the child if it still runs, and reap it."""
+        if self.pid is None or self.status is not None:
+            return
+        try:
+            os.kill(self.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        _, self.status = os.waitpid(self.pid, 0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()  # after an error here, the child's compilation is not waited for
+        return False
+
+
+def compile_simulation(plant, noise) -> None:
+    """Compile the kernels a simulation of ``plant`` with ``noise`` runs (one trajectory on
+    [0, 1] s from :func:`refsync.analysis.sync.spread_start`, sampled, on one thread): the
+    kernel and argument types do not depend on the horizon, the start or the seed."""
+    from ..simulation import simulate
+    from .sync import spread_start
+    simulate(plant, 1.0, [spread_start(plant)], noise=noise, n=1, seed=0, threads=1,
+             sample_dt=0.5, progress=False)
+
+
+def fork_compile(function, *args) -> ColdStart:
+    """Fork a child that calls ``function(*args)`` (to compile kernels into numba's cache) and
+    leaves; returns at once. No child (``ColdStart(None)``) where forking is not safe (see the
+    module docstring)."""
+    if not _fork_possible():
+        return ColdStart(None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid:
+        return ColdStart(pid)
+    code = 1
+    try:  # the child: compile, say nothing, leave without running the parent's exit handlers
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        function(*args)
+        code = 0
+    finally:
+        os._exit(code)
+
+
+def start_simulation_compile(plant, noise) -> ColdStart:
+    """:func:`fork_compile` of :func:`compile_simulation`, unless the simulation kernel is
+    cached already."""
+    from ..kernels.small import run_one_small
+    if cached(run_one_small):
+        return ColdStart(None)
+    return fork_compile(compile_simulation, plant, noise)
+
+
+def synthetic_run(plant):
+    """A one-trajectory :class:`~refsync.results.simulation_result.SimulationResult` without
+    events (valves closed from :func:`refsync.analysis.sync.spread_start`, 2 s, three samples),
+    built with the simulation's own table and sample constructors, so that the intensity
+    functions pass its arrays to the kernels with the types of a real run's."""
+    from ..results.simulation_result import SimulationResult
+    from ..simulation import _events_frame, _samples_dataset
+    from .sync import spread_start
+    N = plant.n_cases
+    x0 = np.array([spread_start(plant)], dtype=np.float64)
+    v0 = np.zeros((1, N), dtype=np.int8)
+    k = 3  # at least 2: the T and P views of the samples are then non-contiguous, as in a run
+    samples = _samples_dataset(np.repeat(x0[:, None, :], k, axis=1), np.zeros((1, k, N), np.int8),
+                               0.0, 1.0, k)
+    return SimulationResult(events=_events_frame([], N, True), samples=samples, init=x0,
+                            init_valves=v0, final=x0.copy(), final_valves=v0.copy(),
+                            n_jumps=np.zeros(1, dtype=np.int64),
+                            provenance={"t0": 0.0, "t_end": 2.0, "sample_dt": 1.0,
+                                        "epsilon": 0.0, "n": 1})
+
+
+def compile_analysis(plant, planes=None) -> None:
+    """Compile what :func:`refsync.analysis.reproduction.reproduce_figure4` runs after its
+    simulations: the exact and sample-counting intensity kernels, the dense evaluation of a
+    trajectory, the summaries' window close (each on :func:`synthetic_run`, through the same
+    functions), and import the plotting modules."""
+    from ..kernels import summaries as KS
+    from ..summaries import empty_fold
+    from .intensity import DEFAULT_PLANES, dense_trajectory, intensity_planes
+    run = synthetic_run(plant)
+    for est in ("exact", "samples"):
+        intensity_planes(run, planes or DEFAULT_PLANES, bins=2, estimators=(est,),
+                         quantities=("arclength", "time"), interval=(0.0, 1.0), plant=plant)
+    dense_trajectory(run, 0, (1.0, 2.0), max_step=0.5, plant=plant)
+    KS.finish_window(empty_fold(plant.n_cases))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
+
+def overlapped(plant, noise) -> ColdStart:
+    """Start the child compiling the simulation kernels and compile the rest here (see the
+    module docstring); call :meth:`ColdStart.wait` before the first simulation. Where no
+    child is started, nothing is compiled ahead."""
+    child = start_simulation_compile(plant, noise)
+    if child.active:
+        try:
+            compile_analysis(plant)
+        except BaseException:
+            child.stop()
+            raise
+    return child
