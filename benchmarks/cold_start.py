@@ -11,6 +11,8 @@ alternated ``--repeats`` times, each cold run with its own new folder.
     python benchmarks/cold_start.py --profile        # compile seconds per function (quick)
     python benchmarks/cold_start.py --kernel         # cold compile of the simulation kernel
                                                      # (and the exact intensity), CPU s
+    python benchmarks/cold_start.py --full --src /tmp/old/src --src src
+                                   # old and new source trees alternated, cold and warm each
 
 ``--profile`` runs the command in this process with an empty cache and numba's event API
 (``numba.core.event``: one ``numba:compile`` event per compiled signature, nested for
@@ -53,6 +55,41 @@ def cold_warm(full: bool, repeats: int, extra_cmd=None) -> dict:
             warm = timed_run(cmd, str(cache))
             rows.append({"cold_s": cold, "warm_s": warm, "cold_minus_warm_s": cold - warm})
     return {"command": " ".join(extra_cmd or command(full, "DIR")), "runs": rows}
+
+
+def timed_src_run(src: str, full: bool, out: str, cache_dir: str, extra_env=None) -> dict:
+    """Wall and CPU seconds (this child and its children, a forked compiler included) of
+    ``python -m refsync.cli.main reproduce`` with ``PYTHONPATH=src``."""
+    import resource
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, PYTHONPATH=src, **(extra_env or {}))
+    cmd = [sys.executable, "-m", "refsync.cli.main"] + command(full, out)[1:]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load = os.getloadavg()[0]
+    started = time.perf_counter()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "load_before": round(load, 2)}
+
+
+def side_by_side(variants: list[tuple[str, dict]], full: bool, repeats: int) -> dict:
+    """Cold then warm run of each (source tree, environment) in turn (old, new, old, new,
+    ...), each cold run with its own new cache folder."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(repeats):
+            for i, (src, env) in enumerate(variants):
+                cache = Path(tmp) / f"cache{rep}_{i}"
+                cache.mkdir()
+                out = str(Path(tmp) / f"out{i}")
+                cold = timed_src_run(src, full, out, str(cache), env)
+                warm = timed_src_run(src, full, out, str(cache), env)
+                row = {"src": src, "env": env, "repeat": rep, "cold": cold, "warm": warm,
+                       "cold_minus_warm_s": round(cold["wall_s"] - warm["wall_s"], 2)}
+                print(json.dumps(row), flush=True)
+                rows.append(row)
+    return {"command": " ".join(command(full, "DIR")), "runs": rows}
 
 
 def profile(full: bool) -> dict:
@@ -164,7 +201,18 @@ def main():
     ap.add_argument("--kernel", action="store_true",
                     help="cold compile of the simulation kernel and the exact intensity only")
     ap.add_argument("--cmd", default=None, help="another command line to time cold and warm")
+    ap.add_argument("--src", action="append", default=None, metavar="DIR",
+                    help="source trees (PYTHONPATH) to alternate, cold and warm each, e.g. "
+                         "--src /tmp/old/src --src src; CPU includes child processes")
+    ap.add_argument("--without-overlap", action="store_true",
+                    help="with --src: also the last tree with REFSYNC_COLD_OVERLAP=0")
     args = ap.parse_args()
+    if args.src:
+        variants = [(str(Path(p).resolve()), {}) for p in args.src]
+        if args.without_overlap:  # the last tree once more, without the forked compiler
+            variants.append((variants[-1][0], {"REFSYNC_COLD_OVERLAP": "0"}))
+        side_by_side(variants, args.full, args.repeats)
+        return
     if args.kernel:
         print(json.dumps(kernel_compile(), indent=1))
         return

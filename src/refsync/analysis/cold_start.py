@@ -18,12 +18,12 @@ the same cache entries.
 
 Only where it pays and is safe: Linux (``fork``: the child starts with every module already
 imported, and gives nothing back but the cache files), no other thread running in this
-process (forking a threaded process can deadlock the child), numba's caching not disabled,
+process (forking a threaded process can deadlock the child), numba's JIT not disabled,
 and the simulation kernel not in the cache yet. Otherwise nothing is forked and every kernel
 compiles when it is first called, as before; the environment variable
 ``REFSYNC_COLD_OVERLAP=0`` turns the overlap off (benchmarks/cold_start.py compares). The
 results are the same either way: the same kernels run, only compiled elsewhere
-(``tests/test_reproduce.py``). A child that fails or takes longer than ``WAIT_S`` seconds
+(``tests/test_cold_start.py``). A child that fails or takes longer than ``WAIT_S`` seconds
 costs nothing but its time: this process then compiles what is missing itself.
 """
 from __future__ import annotations

@@ -21,6 +21,12 @@ from .flows import open_critical, pressure, rate, temp
 from .layout import (CASE_A, CASE_B, CASE_F, CASE_G, CASE_K, CASE_M, MANIFOLD_ALPHA,
                      MANIFOLD_BETA)
 
+# numba builds a CPython wrapper (unboxing the arguments) and a C-callable wrapper around every
+# compiled function unless told not to. The helpers here are called from the kernels only and
+# need neither (they cannot be called from Python); the kernels, called from Python, need no
+# C-callable wrapper (used only where a function is passed as a first-class value).
+helper = njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+
 # Gauss-Kronrod (3, 7): Kronrod nodes on [-1, 1] (the Gauss-3 nodes are 0 and +-XK7[1]).
 # Module globals: numba compiles them in as constants.
 XK7 = np.array([-0.9604912687080202, -0.7745966692414834, -0.4342437493468026, 0.0,
@@ -31,21 +37,21 @@ WK7 = np.array([0.1046562260264672, 0.2684880898683334, 0.4013974147759622,
 WG3 = np.array([0.5555555555555556, 0.8888888888888888, 0.5555555555555556])
 
 
-@njit(cache=True)
+@helper
 def _temp(cases, c, T0, valve, Pinf, dP, alpha, s):
     """Temperature of case c (row c of the table) at relative time s, from T0 (degrees C)."""
     return temp(T0, valve, cases[c, CASE_A], cases[c, CASE_B], cases[c, CASE_K],
                 cases[c, CASE_G], cases[c, CASE_F], Pinf, dP, alpha, s)
 
 
-@njit(cache=True)
+@helper
 def _rate(cases, c, T, valve, P):
     """dT/dt (degrees C / s) of case c at temperature T and pressure P (bar)."""
     return rate(T, valve, cases[c, CASE_A], cases[c, CASE_B], cases[c, CASE_K],
                 cases[c, CASE_G], cases[c, CASE_F], P)
 
 
-@njit(cache=True)
+@helper
 def _coord(c, N, s, X0, V, cases, Pinf, dP, alpha):
     """Coordinate c (0..N-1: T_c, N: P) at relative time s of the segment."""
     if c == N:
@@ -53,7 +59,7 @@ def _coord(c, N, s, X0, V, cases, Pinf, dP, alpha):
     return _temp(cases, c, X0[c], V[c], Pinf, dP, alpha, s)
 
 
-@njit(cache=True)
+@helper
 def _dcoord(c, N, s, X0, V, cases, Pinf, dP, alpha):
     """Time derivative of coordinate c at relative time s (per second)."""
     P = pressure(Pinf, dP, alpha, s)
@@ -63,7 +69,7 @@ def _dcoord(c, N, s, X0, V, cases, Pinf, dP, alpha):
     return _rate(cases, c, Tc, V[c], P)
 
 
-@njit(cache=True)
+@helper
 def _speed2(cx, cy, N, s, X0, V, cases, Pinf, dP, alpha):
     """Speed of the projected curve (x, y) at relative time s."""
     dx = _dcoord(cx, N, s, X0, V, cases, Pinf, dP, alpha)
@@ -71,7 +77,7 @@ def _speed2(cx, cy, N, s, X0, V, cases, Pinf, dP, alpha):
     return math.sqrt(dx * dx + dy * dy)
 
 
-@njit(cache=True)
+@helper
 def _gk7(cx, cy, N, lo, hi, X0, V, cases, Pinf, dP, alpha):
     """Kronrod-7 value of the projected arc length on [lo, hi] and |Kronrod - Gauss-3|."""
     c = 0.5 * (lo + hi)
@@ -90,7 +96,7 @@ def _gk7(cx, cy, N, lo, hi, X0, V, cases, Pinf, dP, alpha):
     return K * h, abs(K - G) * h
 
 
-@njit(cache=True)
+@helper
 def _arclength(cx, cy, N, lo, hi, X0, V, cases, Pinf, dP, alpha, rtol, atol):
     """Projected arc length on [lo, hi]: GK(3, 7) on 2^m equal pieces, m raised until the
     summed error estimate is below tolerance. Returns (length, error estimate)."""
@@ -109,7 +115,7 @@ def _arclength(cx, cy, N, lo, hi, X0, V, cases, Pinf, dP, alpha, rtol, atol):
         m *= 2
 
 
-@njit(cache=True)
+@helper
 def _vd(c, N, s, X0, V, cases, Pinf, dP, alpha):
     """(value, time derivative) of coordinate c at relative time s."""
     P = pressure(Pinf, dP, alpha, s)
@@ -119,7 +125,7 @@ def _vd(c, N, s, X0, V, cases, Pinf, dP, alpha):
     return Tc, _rate(cases, c, Tc, V[c], P)
 
 
-@njit(cache=True)
+@helper
 def _root(c, N, level, lo, hi, v_lo, d_lo, step_tol, X0, V, cases, Pinf, dP, alpha):
     """Time in [lo, hi] at which coordinate c, monotone there, equals ``level``, and the
     derivative there (approximate for Newton roots). ``v_lo``, ``d_lo``: value and derivative
@@ -169,7 +175,7 @@ def _root(c, N, level, lo, hi, v_lo, d_lo, step_tol, X0, V, cases, Pinf, dP, alp
 # np.searchsorted is generic over the dtype and compiles comparison helpers for complex
 # numbers too: 1.4 s of the intensity kernels' cold compilation (benchmarks/cold_start.py
 # --profile) for two binary searches.
-@njit(cache=True)
+@helper
 def _count_le(edges, v):
     """The number of the (ascending) edges <= v: ``np.searchsorted(edges, v, side="right")``
     (NaN sorts above every edge, as in numpy)."""
@@ -186,7 +192,7 @@ def _count_le(edges, v):
     return lo
 
 
-@njit(cache=True)
+@helper
 def _count_lt(edges, v):
     """The number of the (ascending) edges < v: ``np.searchsorted(edges, v, side="left")``."""
     lo = 0
@@ -202,7 +208,7 @@ def _count_lt(edges, v):
     return lo
 
 
-@njit(cache=True)
+@helper
 def _crossings(c, N, s0, s1, edges, X0, V, cases, Pinf, dP, alpha, buf, bufc):
     """Times in (s0, s1) at which coordinate c crosses a cell edge, ascending, into buf, and
     the index of the cell entered (-1 or n_cells: outside the grid) into bufc. Returns their
@@ -250,7 +256,7 @@ def _crossings(c, N, s0, s1, edges, X0, V, cases, Pinf, dP, alpha, buf, bufc):
     return n
 
 
-@njit(cache=True)
+@helper
 def _cell(x, edges):
     """Index of the cell holding x ([lo, hi) cells, the last closed), or -1 outside. The
     edges are uniform: the index is computed, then corrected against the stored edges."""
@@ -267,7 +273,7 @@ def _cell(x, edges):
     return i
 
 
-@njit(cache=True)
+@helper
 def _xyv(cx, cy, N, s, X0, V, cases, Pinf, dP, alpha):
     """(x, y, projected speed) at relative time s, sharing P between the coordinates."""
     P = pressure(Pinf, dP, alpha, s)
@@ -286,7 +292,7 @@ def _xyv(cx, cy, N, s, X0, V, cases, Pinf, dP, alpha):
     return x, y, math.sqrt(dx * dx + dy * dy)
 
 
-@njit(cache=True)
+@helper
 def _segment(cx, cy, N, s0, s1, X0, V, cases, Pinf, dP, alpha, ex, ey, want_len,
              out_len, out_time, bx, by, bxc, byc, rtol, atol):
     """Add one segment's time (s) per cell into out_time and, if want_len, its projected arc
@@ -383,7 +389,7 @@ def _segment(cx, cy, N, s0, s1, X0, V, cases, Pinf, dP, alpha, ex, ey, want_len,
 FORM_COND = 1e6
 
 
-@njit(cache=True)
+@helper
 def _form(c, N, X0, V, cases, Pinf, dP, alpha):
     """(A, B, r, C, ok) of coordinate c on the segment (see above)."""
     if c == N:
@@ -400,7 +406,7 @@ def _form(c, N, X0, V, cases, Pinf, dP, alpha):
     return A, B, kc, C, abs(A) + abs(B) + abs(C) <= FORM_COND * (1.0 + abs(X0[c]))
 
 
-@njit(cache=True)
+@helper
 def _fval(A, B, r, C, alpha, s):
     v = A
     if B != 0.0:
@@ -410,7 +416,7 @@ def _fval(A, B, r, C, alpha, s):
     return v
 
 
-@njit(cache=True)
+@helper
 def _fder(A, B, r, C, alpha, s):
     d = 0.0
     if B != 0.0:
@@ -420,7 +426,7 @@ def _fder(A, B, r, C, alpha, s):
     return d
 
 
-@njit(cache=True)
+@helper
 def _froot(A, B, r, C, alpha, level, lo, hi, v_lo, d_lo, step_tol):
     """Time in [lo, hi] where the monotone form equals ``level``, and the derivative there."""
     if B == 0.0 and C != 0.0:
@@ -457,7 +463,7 @@ def _froot(A, B, r, C, alpha, level, lo, hi, v_lo, d_lo, step_tol):
     return x, d
 
 
-@njit(cache=True)
+@helper
 def _fcrossings(A, B, r, C, alpha, s0, s1, edges, buf, bufc):
     """As :func:`_crossings`, for a coordinate in exponential form."""
     c1 = s1
@@ -501,7 +507,7 @@ def _fcrossings(A, B, r, C, alpha, s0, s1, edges, buf, bufc):
     return n
 
 
-@njit(cache=True)
+@helper
 def _segment_fast(Ax, Bx, rx, Cx, Ay, By, ry, Cy, alpha, s0, s1, ex, ey, want_len, out_len,
                   out_time, bx, by, bxc, byc, rtol, atol):
     """:func:`_segment` for coordinates in exponential form. Returns (length outside, time
@@ -600,7 +606,7 @@ def _segment_fast(Ax, Bx, rx, Cx, Ay, By, ry, Cy, alpha, s0, s1, ex, ey, want_le
     return o_len, o_time, err, n_bad
 
 
-@njit(cache=True)
+@helper
 def _farc(kx, rx, cx_, ky, ry, cy_, alpha, lo, hi, rtol, atol):
     """Adaptive composite Simpson-Richardson on [lo, hi] for a piece whose single-step
     estimate was too large: 2^m pieces, m raised until the summed estimate is below tolerance."""
@@ -626,7 +632,7 @@ def _farc(kx, rx, cx_, ky, ry, cy_, alpha, lo, hi, rtol, atol):
         m *= 2
 
 
-@njit(cache=True)
+@helper
 def _segment_bounds(r, q, off, ev_t, ev_case, ev_valve, ev_x, X0, V, t0, t_end):
     """Start and end time (s) of segment q of trajectory r; sets X0 and V to its initial
     state and valves (segment 0: the caller's initial state)."""
@@ -642,7 +648,7 @@ def _segment_bounds(r, q, off, ev_t, ev_case, ev_valve, ev_x, X0, V, t0, t_end):
     return ta, tb
 
 
-@njit(cache=True)
+@helper
 def _pinf(V, cases, alpha, beta):
     p = beta
     for c in range(V.shape[0]):
@@ -650,7 +656,7 @@ def _pinf(V, cases, alpha, beta):
     return p / alpha
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, no_cfunc_wrapper=True, nogil=True)
 def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, init_v, t0,
                            t_end, t_lo, t_hi, cx, cy, ex, ey, cases, manifold, want_len,
                            rtol, atol, out, outside, err, n_generic):
@@ -701,7 +707,7 @@ def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, i
             err[r] += e2
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def exact_generic_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, init_v, t0,
                          t_end, t_lo, t_hi, cx, cy, ex, ey, cases, manifold, want_len,
                          rtol, atol, out, outside, err):
@@ -742,7 +748,7 @@ def exact_generic_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, ini
             err[r] += e2
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def samples_intensity_kernel(T, P, valve, k0, k1, sdt, cx, cy, ex, ey, cases, manifold, out,
                              outside):
     """The paper's estimator: samples k0 <= k < k1 of each trajectory counted in their cells,
@@ -783,7 +789,7 @@ def samples_intensity_kernel(T, P, valve, k0, k1, sdt, cx, cy, ex, ey, cases, ma
                 outside[r, 1] += sdt
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def dense_kernel(ta, tb, X0, V, cases, manifold, times, out):
     """States at ``times`` (s, inside [ta, tb]) of one segment from state X0 at ta."""
     N = X0.shape[0] - 1

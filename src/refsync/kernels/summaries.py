@@ -80,7 +80,7 @@ RI_LABEL, RI_PEAKS = 0, 1
 RI_COLS = 2
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)  # called from kernels only
 def _clip(t, lo, hi):
     return min(max(t, lo), hi)
 
@@ -172,7 +172,7 @@ def _count_episode(r, peak, start, fold_par, acc_f, acc_i, run_f, run_i):
     acc_f[r, AF_RUN_START] = start
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _fold_buffered(r, t, case, new, p, fold):
     """One buffered event (``case`` < 0: a stage change). A plain call: numba's inlining of
     fold_event straight into the prange body of reduce_events folds nothing (measured)."""
@@ -182,7 +182,7 @@ def _fold_buffered(r, t, case, new, p, fold):
         fold_event(r, t, case, new, p, fold)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, no_cfunc_wrapper=True)
 def reduce_events(ev_real, ev_int, ev_count, use_p, fold):
     """Fold the buffered events of every trajectory into its accumulators (see the module
     docstring). ``use_p``: column 1 + N of ``ev_real`` holds P (else the event time stands
@@ -197,7 +197,7 @@ def reduce_events(ev_real, ev_int, ev_count, use_p, fold):
             _fold_buffered(r, t, ev_int[r, e, EVI_CASE], ev_int[r, e, EVI_VALVE], p, fold)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def finish_window(fold):
     """Close the time integrals at the window's end: the last interval of the open-valve
     count and of each open valve."""
