@@ -205,7 +205,9 @@ def main():
                     help="source trees (PYTHONPATH) to alternate, cold and warm each, e.g. "
                          "--src /tmp/old/src --src src; CPU includes child processes")
     ap.add_argument("--without-overlap", action="store_true",
-                    help="with --src: also the last tree with REFSYNC_COLD_OVERLAP=0")
+                    help="with --src: also the last tree with REFSYNC_COLD_OVERLAP=0 (the others "
+                         "run with the environment as it is; REFSYNC_COLD_OVERLAP=1 forks "
+                         "whatever the load)")
     args = ap.parse_args()
     if args.src:
         variants = [(str(Path(p).resolve()), {}) for p in args.src]

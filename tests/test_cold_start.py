@@ -64,7 +64,7 @@ def test_forked_child_compiles_into_the_cache_this_process_loads(tmp_path):
         P = Pinf + (10.0 - Pinf) * np.exp(-plant.alpha * times)
         assert np.allclose(out[:, 2], P, rtol=1e-14, atol=0)
         print("ok")
-    """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache")})
+    """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), C.ENV_SWITCH: "1"})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
 
 
@@ -73,7 +73,7 @@ def test_no_child_when_switched_off_or_threaded(monkeypatch):
     child = C.fork_compile(lambda: None)
     assert not child.active
     child.wait()  # nothing to wait for
-    monkeypatch.delenv(C.ENV_SWITCH)
+    monkeypatch.setenv(C.ENV_SWITCH, "1")  # whatever the load
     import threading
     stop = threading.Event()
     worker = threading.Thread(target=stop.wait)

@@ -16,12 +16,14 @@ simulation here (the orbit's) loads the kernels from the cache. The two processe
 a few small flow helpers both (``kernels/flows.py``), with the same signatures: they write
 the same cache entries.
 
-Only where it pays and is safe: Linux (``fork``: the child starts with every module already
+Only where it can pay and is safe: Linux (``fork``: the child starts with every module already
 imported, and gives nothing back but the cache files), no other thread running in this
 process (forking a threaded process can deadlock the child), numba's JIT not disabled,
 and the simulation kernel not in the cache yet. Otherwise nothing is forked and every kernel
-compiles when it is first called, as before; the environment variable
-``REFSYNC_COLD_OVERLAP=0`` turns the overlap off (benchmarks/cold_start.py compares). The
+compiles when it is first called, as before. Nor where no core looks free (the load average
+above the cores less one: the child would only compete). The environment variable
+``REFSYNC_COLD_OVERLAP`` overrides the load test: ``1`` forks whatever the load, ``0`` never
+(benchmarks/cold_start.py compares). The
 results are the same either way: the same kernels run, only compiled elsewhere
 (``tests/test_cold_start.py``). A child that fails or takes longer than ``WAIT_S`` seconds
 costs nothing but its time: this process then compiles what is missing itself.
@@ -49,10 +51,21 @@ def cached(dispatcher) -> bool:
         return False
 
 
+def _idle_core() -> bool:
+    """Whether another core looks free: the 1-minute load average at most cores - 1. On a
+    busy machine the child mostly adds its own work (measured at load 3 to 4 on 2 cores: 2
+    to 4 CPU s more per cold Quickstart for at most 1.5 s less wall time)."""
+    try:
+        return os.getloadavg()[0] <= (os.cpu_count() or 1) - 1
+    except OSError:
+        return False
+
+
 def _fork_possible() -> bool:
+    switch = os.environ.get(ENV_SWITCH, "")
     return (sys.platform.startswith("linux") and hasattr(os, "fork")
-            and threading.active_count() == 1
-            and os.environ.get(ENV_SWITCH, "1") != "0"
+            and threading.active_count() == 1 and switch != "0"
+            and (switch == "1" or _idle_core())
             and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0"))
 
 
