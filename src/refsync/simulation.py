@@ -16,6 +16,7 @@ from .kernels import ensemble as K
 from .kernels import layout as LY
 from .kernels import queue as Q
 from .kernels import small as SK
+from .kernels import small_clock as SCK
 from .kernels.rng import seed_states
 from .model.parameters import Plant
 from .model.remedies import Remedy
@@ -34,9 +35,11 @@ BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~
 # the dense kernel (kernels/ensemble.py) otherwise; of the event-queue runs, those with at
 # most SMALL_MAX_CASES cases, no rack and no remedy (distance clock or eps = 0) take the
 # small-N scan (kernels/small.py; faster than the event queue up to N = 6, as fast at 7,
-# docs/performance.md). "dense" forces the dense kernel, "queue" the event queue where it
-# applies, "small" the small-N scan where it applies whatever N (tests compare them). Both
-# remedies (dither, lockout) run on the dense and event-queue kernels.
+# docs/performance.md), and so do those runs under the time and arclength clocks with noise
+# (kernels/small_clock.py: thinning of the hazard; otherwise the time clock runs on the event
+# queue and arclength on the dense kernel). "dense" forces the dense kernel, "queue" the event
+# queue where it applies, "small" the small-N scans where they apply whatever N (tests compare
+# them). Both remedies (dither, lockout) run on the dense and event-queue kernels.
 KERNEL = "auto"
 SMALL_MAX_CASES = 6
 
@@ -46,10 +49,19 @@ LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its co
 
 def _use_small_kernel(method: int, clock: int, eps, n_cases: int, has_rack: bool = False,
                       remedy: Remedy | None = None) -> bool:
+    """Whether the run takes a small-N scan (exact method, no rack, no remedy, N up to
+    SMALL_MAX_CASES): kernels/small.py, or kernels/small_clock.py where
+    :func:`_use_small_clock_kernel` says so."""
     if KERNEL not in ("auto", "small") or has_rack or remedy is not None:
         return False
-    return (method == K.METHOD_EXACT and (n_cases <= SMALL_MAX_CASES or KERNEL == "small")
-            and (clock == K.CLOCK_DISTANCE or not np.any(eps > 0)))
+    return method == K.METHOD_EXACT and (n_cases <= SMALL_MAX_CASES or KERNEL == "small")
+
+
+def _use_small_clock_kernel(clock: int, eps) -> bool:
+    """Of the small-N runs, those of the time and arclength clocks with noise (eps > 0 for a
+    case) take kernels/small_clock.py; the distance clock and noise-free runs (any clock:
+    bit-identical events) kernels/small.py."""
+    return clock != K.CLOCK_DISTANCE and bool(np.any(eps > 0))
 
 
 def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
@@ -76,9 +88,11 @@ QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack
 FUSED_SUMMARIES = True
 
 
-def _record_kernel_stats(use_queue: bool, qstats, use_small: bool = False) -> None:
+def _record_kernel_stats(use_queue: bool, qstats, use_small: bool = False,
+                        small_clock: bool = False) -> None:
     LAST_KERNEL_STATS.clear()
-    LAST_KERNEL_STATS["kernel"] = "small" if use_small else "queue" if use_queue else "dense"
+    LAST_KERNEL_STATS["kernel"] = ("small_clock" if small_clock else "small") if use_small \
+        else "queue" if use_queue else "dense"
     if use_queue and not use_small:
         LAST_KERNEL_STATS.update({k: int(v_) for k, v_ in zip(Q.QSTATS, qstats.sum(axis=0))})
 # --- end of kernel dispatch ----------------------------------------------------------------
@@ -269,10 +283,11 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     times = np.array([t0, t_end, dt, sdt], dtype=np.float64)
     K.init_remedy(control, noise_state, rng)
     K.init_levels(method, clock, cases, x, valve, noise_state, rng)
-    use_queue = _use_queue_kernel(method, clock, eps, has_rack, remedy)
-    use_small = use_queue and _use_small_kernel(method, clock, eps, N, has_rack, remedy)
-    # The queue kernel folds the events itself: no event buffers (record_states then says
-    # whether P or the event time is folded).
+    use_small = _use_small_kernel(method, clock, eps, N, has_rack, remedy)
+    small_clock = use_small and _use_small_clock_kernel(clock, eps)
+    use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy)
+    # The queue and small-N kernels fold the events themselves: no event buffers
+    # (record_states then says whether P or the event time is folded).
     fused = summaries is not None and use_queue and FUSED_SUMMARIES
     if fused:
         record_events = False
@@ -330,9 +345,10 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         while True:
             started = time.perf_counter()
             if use_small:
-                SK.run_ensemble_small(t_stop, times, options, cases, stage_table, control, x,
-                                      valve, clock_state, counts, noise_state, rng, ev_real,
-                                      ev_int, ev_count, sm_x, sm_v, sm_count, fold)
+                run_small = SCK.run_ensemble_small_clock if small_clock else SK.run_ensemble_small
+                run_small(t_stop, times, options, cases, stage_table, control, x, valve,
+                          clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count, sm_x,
+                          sm_v, sm_count, fold)
             elif use_queue:
                 Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
                                      k_group, k_values, x, valve, clock_state, counts,
@@ -376,7 +392,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         bar.close()
     if not (t >= t_end).all():
         raise SimulationError("the kernel stopped before t_end; this is a bug")
-    _record_kernel_stats(use_queue, qstats, use_small)
+    _record_kernel_stats(use_queue, qstats, use_small, small_clock)
 
     events = _events_frame(chunks, N, record_states, has_rack)
     if narrow:

@@ -61,7 +61,13 @@ Per-trajectory state (row r)
            the active facet; other clocks: its exponential target E), NOISE_LAM (integrated
            hazard so far), NOISE_AUX (sampled method, distance clock: running maximum of u),
            NOISE_BAND (dither: the band offset of the current cycle, degrees C; else 0),
-           NOISE_WAIT (lockout: 1 while the valve has reached its cut-in and waits, else 0).
+           NOISE_WAIT (lockout: 1 while the valve has reached its cut-in and waits, else 0);
+           the small-N kernel of the time and arclength clocks (:mod:`refsync.kernels.
+           small_clock`) keeps each case's thinning between calls in NOISE_THIN (0 none, 1 a
+           candidate pending, 2 accepted, 3 the Chebyshev fallback), NOISE_THIN_SF (its forced
+           point, s after the trajectory's clock), NOISE_THIN_SIG (the candidate's distance
+           before it, s) and NOISE_THIN_RHO (the dominating intensity's constant: 1 / (rho
+           sigma) is its rate, 1/s).
 ``rng``    uint64 [n, 4]: xoshiro256** states.
 
 Buffers (flushed by the driver when full)
@@ -98,7 +104,8 @@ CLK_COLS = 4
 CNT_J, CNT_STAGES, CNT_KSAMPLE, CNT_STATUS, CNT_OPEN_CASE = 0, 1, 2, 3, 4
 CNT_COLS = 5
 NOISE_LEV, NOISE_LAM, NOISE_AUX, NOISE_BAND, NOISE_WAIT = 0, 1, 2, 3, 4
-NOISE_ROWS = 5
+NOISE_THIN, NOISE_THIN_SF, NOISE_THIN_SIG, NOISE_THIN_RHO = 5, 6, 7, 8
+NOISE_ROWS = 9
 
 EV_T = 0
 EVI_J, EVI_CASE, EVI_VALVE, EVI_STAGES = 0, 1, 2, 3
