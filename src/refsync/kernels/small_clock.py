@@ -79,15 +79,15 @@ from numba import njit
 from . import flows
 from .ensemble import (BUFFER_FULL, FINISHED, MAX_ZERO_STEPS_PER_CASE, RUNNING, TIE_ATOL,
                        TIE_RTOL, ZENO, record_event, step_within_sample_room)
-from .hazard import (CLOCK_ARCLENGTH, CLOCK_TIME, HZ_COLS, HZ_S_OUT, clock_speed,
-                     closed_time_lam, closed_time_switch, hazard_cum, hazard_represent,
-                     speed_rates, window_end, window_entry)
+from .hazard import (CLOCK_ARCLENGTH, CLOCK_TIME, HZ_COLS, HZ_S_OUT, closed_time_lam,
+                     closed_time_switch, hazard_cum, hazard_represent, window_end,
+                     window_entry)
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STATUS, NOISE_LAM, NOISE_LEV,
                      NOISE_THIN, NOISE_THIN_RHO, NOISE_THIN_SF, NOISE_THIN_SIG, OPT_CLOCK,
                      OPT_FOLD, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0,
                      RUN_T_END, STAGE_ALPHA, STAGE_BETA)
-from .rng import exponential, uniform01
+from . import hazard, rng as rng_streams
 from .small import LB_ABS, LB_REL, _inlined
 from .summaries import fold_event, fold_room
 from .threads import for_each_trajectory
@@ -98,6 +98,11 @@ INF = math.inf
     flows, ("closed_cross_up", "open_cross_guess", "open_state", "temp_closed", "frozen_cross",
             "phi", "psi", "_newton_bracketed"))[:7]
 open_cross = flows.open_cross
+# The speed of the arclength clock and the random draws, inlined as well: a call passes arrays
+# (their reference counts) and costs more than the arithmetic.
+(clock_speed, speed_rates) = _inlined(hazard, ("clock_speed", "speed_rates", "_open_rate",
+                                               "_case_rate"))[:2]
+(uniform01, exponential) = _inlined(rng_streams, ("uniform01", "exponential", "next_u64"))[:2]
 
 # How a case's switching is found while its valve keeps its value.
 KIND_LEVEL = 0        # eps = 0: the threshold crossing (as kernels/small.py)
@@ -114,7 +119,7 @@ BOUND_RTOL = 1e-10  # the bounds m and C are widened by this (relative) against 
 MIN_RATE_SHARE = 0.01
 
 
-@njit(cache=True)
+@njit(inline="always")
 def case_kind(valve_q, eps_q, clock, a, b, T_u):
     """How case q's switching is found while its valve stays ``valve_q`` (KIND_*). The closed
     form needs a closed flow that crosses the band's far edge (b / a > T_u + eps)."""
@@ -125,7 +130,7 @@ def case_kind(valve_q, eps_q, clock, a, b, T_u):
     return KIND_GENERAL
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _rate_bound(d_a, d_f, rate, span, upper):
     """Bound of |T'| over a window of ``span`` s where T'(s) = exp(-rate s) D(s) with D
     monotone, from T' at its ends (d_a, d_f): the upper bound if ``upper``, else the lower
@@ -140,7 +145,7 @@ def _rate_bound(d_a, d_f, rate, span, upper):
     return min(1.0, 1.0 / E) * min(Da, Df)
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pn, Pinf, dP, alpha, limit, guess_f):
     """Case q's window in the mode, from now (relative s): (status, s_a, s_f, rho).
 
@@ -242,7 +247,24 @@ def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pn, Pinf, dP, alpha, limit, gue
     return SETUP_THIN, s_a, s_f, m / C
 
 
-@njit(cache=True)
+@njit(inline="always")
+def _entry_bound(q, Tcur, Vr, cs, eps, Pn, Pinf):
+    """A lower bound (relative s, >= 0) of case q's entry into the band of its active facet in
+    this mode: 0 inside it; the closed flow's crossing (closed form); for an open valve the
+    crossing of the flow with P frozen at the end of its way that cools fastest (comparison
+    principle), lowered against rounding."""
+    T = Tcur[q]
+    if Vr[q]:
+        L_in = cs[q, CASE_TL] + eps
+        if T <= L_in:
+            return 0.0
+        g = cs[q, CASE_G]
+        lb = frozen_cross(T, cs[q, CASE_K], min(g * Pn, g * Pinf) + cs[q, CASE_F], L_in, -1.0)
+        return max(0.0, lb - (LB_ABS + LB_REL * lb))
+    return closed_cross_up(T, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_TU] - eps)
+
+
+@njit(inline="always")
 def _accept_ratio(q, sig, s_f, dP_f, clock, Vr, cs, eps, rho, r0, Pinf, dP, alpha):
     """(w / w_bar, T): the probability of keeping case q's candidate sigma s before its forced
     point s_f (relative s; dP_f = P(s_f) - Pinf), and its temperature there (degrees C).
@@ -289,13 +311,13 @@ def _fallback_candidate(row, q, clock, Tcur, Vr, cs, r0, eps, Pinf, dP, alpha, n
     return s_sw, s_stop, w_in, row[HZ_S_OUT]
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _closed_temp(cs, q, Tref, d):
     """Temperature (degrees C) of closed case q d seconds after its stored state Tref."""
     return temp_closed(Tref, cs[q, CASE_A], cs[q, CASE_B], d)
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _open_temp(cs, q, T, Pinf, dP, alpha, s):
     """Temperature (degrees C) of open case q s seconds into the mode (Pinf, dP, alpha)."""
     return open_state(T, cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf, dP, alpha, s)[0]
@@ -458,22 +480,8 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     gp[q] = gsf[q] - gsig[q]
                     gdpf[q] = dP * math.exp(-alpha * gsf[q])
                 elif gst[q] == TH_NONE:
-                    lim = bound + max(TIE_ATOL, TIE_RTOL * bound)
-                    guess_f = gtxf[q] - (t_now + tc) if gtxf[q] > -INF else -INF
-                    status, s_a, s_f, rho = _thinning_setup(q, clock, Tcur, Vr, cs,
-                                                            cs[q, CASE_EPS], Pn, Pinf, dP,
-                                                            alpha, lim, guess_f)
-                    if status == SETUP_THIN:
-                        gst[q] = TH_START
-                        gsa[q] = s_a
-                        gsf[q] = s_f
-                        grho[q] = rho
-                        gp[q] = s_a
-                        gdpf[q] = dP * math.exp(-alpha * s_f)
-                        gtxf[q] = t_now + (tc + s_f)
-                    elif status == SETUP_FALLBACK:
-                        gst[q] = TH_START_FALLBACK
-                        gp[q] = s_a
+                    # Its window is found when the step reaches a lower bound of its entry.
+                    gp[q] = _entry_bound(q, Tcur, Vr, cs, cs[q, CASE_EPS], Pn, Pinf)
             while True:
                 qb = -1
                 pb = INF
@@ -485,7 +493,29 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     break
                 q = qb
                 st = gst[q]
-                if st == TH_START:
+                if st == TH_NONE:
+                    # No draw here: the window, and the start of its process (or fallback).
+                    lim = bound + max(TIE_ATOL, TIE_RTOL * bound)
+                    guess_f = gtxf[q] - (t_now + tc) if gtxf[q] > -INF else -INF
+                    status, s_a, s_f, rho = _thinning_setup(q, clock, Tcur, Vr, cs,
+                                                            cs[q, CASE_EPS], Pn, Pinf, dP,
+                                                            alpha, lim, guess_f)
+                    noise[r, 2, 0] += 1.0 if status == SETUP_THIN else 0.0
+                    noise[r, 3, 0] += 1.0 if status == SETUP_FALLBACK else 0.0
+                    noise[r, 4, 1] += 1.0 if status == SETUP_SKIP else 0.0
+                    gp[q] = INF
+                    if status == SETUP_THIN:
+                        gst[q] = TH_START
+                        gsa[q] = s_a
+                        gsf[q] = s_f
+                        grho[q] = rho
+                        gp[q] = max(s_a, pb)
+                        gdpf[q] = dP * math.exp(-alpha * s_f)
+                        gtxf[q] = t_now + (tc + s_f)
+                    elif status == SETUP_FALLBACK:
+                        gst[q] = TH_START_FALLBACK
+                        gp[q] = max(s_a, pb)
+                elif st == TH_START:
                     gsig[q] = (gsf[q] - gsa[q]) * math.exp(-grho[q] * exponential(rs))
                     gst[q] = TH_PENDING
                     gp[q] = gsf[q] - gsig[q]
@@ -502,10 +532,12 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     bound = min(bound, sx_q, stop)
                     s_best = min(s_best, sx_q)
                 else:
+                    noise[r, 2, 1] += 1.0
                     ratio, Tq = _accept_ratio(q, gsig[q], gsf[q], gdpf[q], clock, Vr, cs,
                                               cs[q, CASE_EPS], grho[q], r0, Pinf, dP, alpha)
                     if uniform01(rs) < ratio:
                         gst[q] = TH_ACCEPTED
+                        noise[r, 4, 0] += 1.0
                         sx[q] = pb
                         gT[q] = Tq
                         gnew[q] = 1
@@ -518,6 +550,7 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
             for q in range(N):
                 if gst[q] == TH_START or gst[q] == TH_START_FALLBACK:
                     gst[q] = TH_NONE  # its process starts in a later step
+                gp[q] = INF
 
         step = s_best
         switching = True
