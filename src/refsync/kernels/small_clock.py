@@ -94,9 +94,10 @@ from .threads import for_each_trajectory
 
 INF = math.inf
 
-(closed_cross_up, open_cross_guess, open_state, temp_closed, frozen_cross, phi, psi) = _inlined(
-    flows, ("closed_cross_up", "open_cross_guess", "open_state", "temp_closed", "frozen_cross",
-            "phi", "psi", "_newton_bracketed"))[:7]
+(closed_cross_up, open_cross_guess, open_state, temp_closed, frozen_cross, phi, psi,
+ _newton_bracketed) = _inlined(flows, ("closed_cross_up", "open_cross_guess", "open_state",
+                                       "temp_closed", "frozen_cross", "phi", "psi",
+                                       "_newton_bracketed"))
 open_cross = flows.open_cross
 # The speed of the arclength clock and the random draws, inlined as well: a call passes arrays
 # (their reference counts) and costs more than the arithmetic.
@@ -146,15 +147,18 @@ def _rate_bound(d_a, d_f, rate, span, upper):
 
 
 @njit(inline="always")
-def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pn, Pinf, dP, alpha, limit, guess_f):
-    """Case q's window in the mode, from now (relative s): (status, s_a, s_f, rho).
+def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pinf, dP, alpha, limit, guess_f, lb_in, c_in,
+                    c_f):
+    """Case q's window in the mode, from now (relative s): (status, s_a, s_f, rho,
+    exp(-alpha s_f)).
 
-    status SETUP_SKIP: its band is entered after ``limit`` (a lower bound says so, or the
-    entry itself), nothing to do in this step; SETUP_THIN: thinning on [s_a, s_f] with the
-    dominating rate 1 / (rho (s_f - s)) (module docstring); SETUP_FALLBACK: no forced point
-    in this mode, or no positive lower bound m of u' on the window (the Chebyshev fallback,
-    from s_a). ``guess_f``: a first guess of s_f (the one found in the previous mode; -inf
-    for none)."""
+    status SETUP_SKIP: its band is entered after ``limit``, nothing to do in this step;
+    SETUP_THIN: thinning on [s_a, s_f] with the dominating rate 1 / (rho (s_f - s)) (module
+    docstring); SETUP_FALLBACK: no forced point in this mode, or no positive lower bound m of
+    u' on the window (the Chebyshev fallback, from s_a). An open valve: ``guess_f`` a first
+    guess of s_f (the one found in the previous mode; -inf for none), ``lb_in`` a lower bound
+    of its entry (:func:`_entry_bound`). A closed valve: its entry and forced point ``c_in``,
+    ``c_f`` (closed forms, computed when it closed: its flow does not involve P)."""
     open_ = Vr[q] != 0
     direction = -1.0 if open_ else 1.0
     thr = cs[q, CASE_TL] if open_ else cs[q, CASE_TU]
@@ -166,67 +170,63 @@ def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pn, Pinf, dP, alpha, limit, gue
         k = cs[q, CASE_K]
         g = cs[q, CASE_G]
         f = cs[q, CASE_F]
-        if not inside:
-            # The flow with P frozen at the end of its way that cools fastest enters first
-            # (comparison principle).
-            lb = frozen_cross(T, k, min(g * Pn, g * Pinf) + f, L_in, -1.0)
-            if lb - (LB_ABS + LB_REL * lb) > limit:
-                return SETUP_SKIP, INF, INF, 0.0
         s_f = open_cross_guess(T, k, g, f, Pinf, dP, alpha, L_f, -1.0, guess_f)
         if s_f == -1.0:
             s_f = open_cross(T, k, g, f, Pinf, dP, alpha, L_f, -1.0, 0.0)
+        Ef = math.exp(-alpha * s_f)
+        P_f = Pinf + dP * Ef
+        d_f = -k * L_f + g * P_f + f
         s_a = 0.0
         T_a = T
         if not inside:
-            s_in = -1.0
             if s_f < INF:
-                # The entry lies 2 eps before the forced point: a first-order guess from there.
-                d_f = -k * L_f + g * (Pinf + dP * math.exp(-alpha * s_f)) + f
-                s_in = open_cross_guess(T, k, g, f, Pinf, dP, alpha, L_in, -1.0,
-                                        s_f - (L_f - L_in) / d_f)
-            if s_in == -1.0:
+                # The one crossing of the entry level in [lb_in, s_f] (the flow has at most one
+                # critical point), from a first-order guess 2 eps before the forced point.
+                s_in = _newton_bracketed(T, k, g, f, Pinf, dP, alpha, L_in, -1.0, lb_in, s_f,
+                                         s_f - (L_f - L_in) / d_f)
+            else:
                 s_in = open_cross(T, k, g, f, Pinf, dP, alpha, L_in, -1.0, 0.0)
             if s_in > limit:
-                return SETUP_SKIP, INF, INF, 0.0
+                return SETUP_SKIP, INF, INF, 0.0, 0.0
             s_a = s_in
             T_a = L_in
         if s_f == INF:
-            return SETUP_FALLBACK, s_a, INF, 0.0
+            return SETUP_FALLBACK, s_a, INF, 0.0, 0.0
         rate = k
-        P_a = Pinf + dP * math.exp(-alpha * s_a)
-        P_f = Pinf + dP * math.exp(-alpha * s_f)
+        Ea = math.exp(-alpha * s_a)
+        P_a = Pinf + dP * Ea
         d_a = -k * T_a + g * P_a + f
-        d_f = -k * L_f + g * P_f + f
         scale = abs(k) * (abs(T_a) + abs(L_f)) + abs(g) * (abs(P_a) + abs(P_f)) + abs(f)
     else:
         a = cs[q, CASE_A]
         b = cs[q, CASE_B]
-        s_a = 0.0 if inside else closed_cross_up(T, a, b, L_in)
+        s_a = 0.0 if inside else max(0.0, c_in)
         if s_a > limit:
-            return SETUP_SKIP, INF, INF, 0.0
-        s_f = closed_cross_up(T, a, b, L_f)
+            return SETUP_SKIP, INF, INF, 0.0, 0.0
+        s_f = max(s_a, c_f)
         if s_f == INF:
-            return SETUP_FALLBACK, s_a, INF, 0.0
+            return SETUP_FALLBACK, s_a, INF, 0.0, 0.0
         T_a = T if inside else L_in
         rate = a
         d_a = -a * T_a + b
         d_f = -a * L_f + b
         scale = abs(a) * (abs(T_a) + abs(L_f)) + abs(b)
+        Ea = math.exp(-alpha * s_a)
+        Ef = math.exp(-alpha * s_f)
+        P_a = Pinf + dP * Ea
+        P_f = Pinf + dP * Ef
     span = s_f - s_a
     if not (direction * d_a > 0.0 and direction * d_f > 0.0):
-        return SETUP_FALLBACK, s_a, s_f, 0.0
+        return SETUP_FALLBACK, s_a, s_f, 0.0, 0.0
     m = _rate_bound(d_a, d_f, rate, span, False) * (1.0 - BOUND_RTOL) - 1e-15 * scale
     if not m > MIN_RATE_SHARE * max(abs(d_a), abs(d_f)):
-        return SETUP_FALLBACK, s_a, s_f, 0.0
+        return SETUP_FALLBACK, s_a, s_f, 0.0, 0.0
     if clock != CLOCK_ARCLENGTH:
-        return SETUP_THIN, s_a, s_f, m
+        return SETUP_THIN, s_a, s_f, m, Ef
     # The speed's upper bound C: |P'| = alpha |dP| exp(-alpha s) is largest at s_a; every
     # temperature's rate is exp(-rate s) times a monotone function (as above).
-    Ea = math.exp(-alpha * s_a)
     acc = (alpha * dP * Ea) ** 2
     acc += _rate_bound(d_a, d_f, rate, span, True) ** 2
-    P_a = Pinf + dP * Ea
-    P_f = Pinf + dP * math.exp(-alpha * s_f)
     for p in range(Vr.shape[0]):
         if p == q:
             continue
@@ -239,29 +239,30 @@ def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pn, Pinf, dP, alpha, limit, gue
             Mp = _rate_bound(-kp * Tpa + gp * P_a + fp, -kp * Tpf + gp * P_f + fp, kp, span,
                              True)
         else:
+            # dT/ds = (b - a T) exp(-a s): largest in magnitude at s_a (a > 0).
             ap = cs[p, CASE_A]
-            Mp = abs(cs[p, CASE_B] - ap * temp_closed(Tcur[p], ap, cs[p, CASE_B], s_a))
+            Mp = abs(cs[p, CASE_B] - ap * Tcur[p]) * math.exp(-ap * s_a)
             Mp *= max(1.0, math.exp(-ap * span))
         acc += Mp * Mp
     C = math.sqrt(acc) * (1.0 + BOUND_RTOL) + 1e-300
-    return SETUP_THIN, s_a, s_f, m / C
+    return SETUP_THIN, s_a, s_f, m / C, Ef
 
 
 @njit(inline="always")
-def _entry_bound(q, Tcur, Vr, cs, eps, Pn, Pinf):
+def _entry_bound(q, Tcur, Vr, cs, eps, Pn, Pinf, c_in):
     """A lower bound (relative s, >= 0) of case q's entry into the band of its active facet in
-    this mode: 0 inside it; the closed flow's crossing (closed form); for an open valve the
+    this mode: 0 inside it; a closed valve's entry c_in (closed form); for an open valve the
     crossing of the flow with P frozen at the end of its way that cools fastest (comparison
     principle), lowered against rounding."""
+    if not Vr[q]:
+        return max(0.0, c_in)
     T = Tcur[q]
-    if Vr[q]:
-        L_in = cs[q, CASE_TL] + eps
-        if T <= L_in:
-            return 0.0
-        g = cs[q, CASE_G]
-        lb = frozen_cross(T, cs[q, CASE_K], min(g * Pn, g * Pinf) + cs[q, CASE_F], L_in, -1.0)
-        return max(0.0, lb - (LB_ABS + LB_REL * lb))
-    return closed_cross_up(T, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_TU] - eps)
+    L_in = cs[q, CASE_TL] + eps
+    if T <= L_in:
+        return 0.0
+    g = cs[q, CASE_G]
+    lb = frozen_cross(T, cs[q, CASE_K], min(g * Pn, g * Pinf) + cs[q, CASE_F], L_in, -1.0)
+    return max(0.0, lb - (LB_ABS + LB_REL * lb))
 
 
 @njit(inline="always")
@@ -374,6 +375,9 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
     gT = np.empty(N)            # temperature at the candidate kept in this step
     gnew = np.zeros(N, dtype=np.int8)
     gtxf = np.full(N, -INF)     # forced point found in the previous mode (abs. s): a guess
+    glb = np.zeros(N)           # the lower bound of the entry its setup is taken at
+    cin = np.zeros(N)           # closed, thinning: entry into the band and forced point, s
+    cfp = np.zeros(N)           # after tref (closed forms: the flow does not involve P)
     hz = np.empty((N, HZ_COLS))  # fallback: Lambda on the window (kernels/hazard.py)
     win_in = np.full(N, INF)
     win_out = np.full(N, INF)
@@ -399,6 +403,9 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                                         lev[q] - lam[q])
         else:
             n_gen += 1
+            if not Vr[q]:
+                cin[q] = closed_cross_up(Tr[q], cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_TU] - e)
+                cfp[q] = closed_cross_up(Tr[q], cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_TU] + e)
             gst[q] = int(noise[r, NOISE_THIN, q])
             gsf[q] = noise[r, NOISE_THIN_SF, q]
             gsig[q] = noise[r, NOISE_THIN_SIG, q]
@@ -481,7 +488,10 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     gdpf[q] = dP * math.exp(-alpha * gsf[q])
                 elif gst[q] == TH_NONE:
                     # Its window is found when the step reaches a lower bound of its entry.
-                    gp[q] = _entry_bound(q, Tcur, Vr, cs, cs[q, CASE_EPS], Pn, Pinf)
+                    age = (tref[q] - t_now) + (cref[q] - tc)
+                    gp[q] = _entry_bound(q, Tcur, Vr, cs, cs[q, CASE_EPS], Pn, Pinf,
+                                         age + cin[q])
+                    glb[q] = gp[q]
             while True:
                 qb = -1
                 pb = INF
@@ -497,12 +507,10 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     # No draw here: the window, and the start of its process (or fallback).
                     lim = bound + max(TIE_ATOL, TIE_RTOL * bound)
                     guess_f = gtxf[q] - (t_now + tc) if gtxf[q] > -INF else -INF
-                    status, s_a, s_f, rho = _thinning_setup(q, clock, Tcur, Vr, cs,
-                                                            cs[q, CASE_EPS], Pn, Pinf, dP,
-                                                            alpha, lim, guess_f)
-                    noise[r, 2, 0] += 1.0 if status == SETUP_THIN else 0.0
-                    noise[r, 3, 0] += 1.0 if status == SETUP_FALLBACK else 0.0
-                    noise[r, 4, 1] += 1.0 if status == SETUP_SKIP else 0.0
+                    age = (tref[q] - t_now) + (cref[q] - tc)
+                    status, s_a, s_f, rho, Ef = _thinning_setup(
+                        q, clock, Tcur, Vr, cs, cs[q, CASE_EPS], Pinf, dP, alpha, lim, guess_f,
+                        glb[q], age + cin[q], age + cfp[q])
                     gp[q] = INF
                     if status == SETUP_THIN:
                         gst[q] = TH_START
@@ -510,7 +518,7 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                         gsf[q] = s_f
                         grho[q] = rho
                         gp[q] = max(s_a, pb)
-                        gdpf[q] = dP * math.exp(-alpha * s_f)
+                        gdpf[q] = dP * Ef
                         gtxf[q] = t_now + (tc + s_f)
                     elif status == SETUP_FALLBACK:
                         gst[q] = TH_START_FALLBACK
@@ -532,12 +540,10 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     bound = min(bound, sx_q, stop)
                     s_best = min(s_best, sx_q)
                 else:
-                    noise[r, 2, 1] += 1.0
                     ratio, Tq = _accept_ratio(q, gsig[q], gsf[q], gdpf[q], clock, Vr, cs,
                                               cs[q, CASE_EPS], grho[q], r0, Pinf, dP, alpha)
                     if uniform01(rs) < ratio:
                         gst[q] = TH_ACCEPTED
-                        noise[r, 4, 0] += 1.0
                         sx[q] = pb
                         gT[q] = Tq
                         gnew[q] = 1
@@ -658,6 +664,11 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                 cref[q] = tc
                 if kind[q] == KIND_LEVEL:
                     scr[q] = closed_cross_up(xs[q], cs[q, CASE_A], cs[q, CASE_B], Lv[q])
+                elif kind[q] == KIND_GENERAL:
+                    cin[q] = closed_cross_up(xs[q], cs[q, CASE_A], cs[q, CASE_B],
+                                             cs[q, CASE_TU] - e)
+                    cfp[q] = closed_cross_up(xs[q], cs[q, CASE_A], cs[q, CASE_B],
+                                             cs[q, CASE_TU] + e)
                 elif kind[q] == KIND_CLOSED_TIME:
                     E = exponential(rs)
                     lev[q] = E
