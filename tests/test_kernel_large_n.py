@@ -134,15 +134,18 @@ def test_threads_give_identical_events(monkeypatch):
 
 
 def test_arclength_clock_uses_the_dense_kernel(monkeypatch):
-    plant = refsync.preset("paper")
+    """Beyond SMALL_MAX_CASES arclength takes the dense kernel and time the event queue; at
+    N = 2 the small-N kernels (kernels/small.py, kernels/small_clock.py)."""
     monkeypatch.setattr(S, "KERNEL", "auto")
-    S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1, clock="arclength"),
-               progress=False)
-    assert S.LAST_KERNEL_STATS["kernel"] == "dense"
-    for clock, kernel in (("distance", "small"), ("time", "queue")):  # N = 2: kernels/small.py
-        S.simulate(plant, 2e3, [[0.0, 2.5, 0.068]], noise=NoiseSpec(epsilon=0.1, clock=clock),
-                   progress=False)
-        assert S.LAST_KERNEL_STATS["kernel"] == kernel
+    for plant, kernels in ((refsync.preset("physical", n_cases=S.SMALL_MAX_CASES + 1),
+                            {"arclength": "dense", "time": "queue", "distance": "queue"}),
+                           (refsync.preset("paper"), {"arclength": "small_clock",
+                                                      "time": "small_clock",
+                                                      "distance": "small"})):
+        for clock, kernel in kernels.items():
+            S.simulate(plant, 2e3, [spread_start(plant)],
+                       noise=NoiseSpec(epsilon=0.1, clock=clock), progress=False)
+            assert S.LAST_KERNEL_STATS["kernel"] == kernel
 
 
 @pytest.mark.parametrize("n_cases,eps,t_end", [(None, 0.1, 2e4), (10, 0.2, 5e3), (50, 0.1, 2e3)])
@@ -157,10 +160,10 @@ def test_time_clock_same_events_as_dense(n_cases, eps, t_end, monkeypatch):
         plant = hetero_plant(n_cases)
         init = [spread_start(plant)]
     dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, clock="time")
-    queue = run(plant, t_end, init, "auto", monkeypatch, eps=eps, clock="time")
+    queue = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time")
     assert_same_events(dense, queue)
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
-    chunked = run(plant, t_end, init, "auto", monkeypatch, eps=eps, clock="time", progress=True)
+    chunked = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", progress=True)
     assert_same_events(dense, chunked)
 
 

@@ -173,8 +173,10 @@ def test_dispatch(monkeypatch):
     assert kernel_of(paper, init) == "small"
     for clock in ("time", "arclength"):
         assert kernel_of(paper, init, noise=NoiseSpec(0.0, clock=clock)) == "small"
-    assert kernel_of(paper, init, noise=NoiseSpec(0.1, clock="time")) == "queue"
-    assert kernel_of(paper, init, noise=NoiseSpec(0.1, clock="arclength")) == "dense"
+    # (with noise the time and arclength clocks take kernels/small_clock.py:
+    # tests/test_kernel_small_clock.py)
+    assert kernel_of(paper, init, noise=NoiseSpec(0.1, clock="time")) == "small_clock"
+    assert kernel_of(paper, init, noise=NoiseSpec(0.1, clock="arclength")) == "small_clock"
     assert kernel_of(paper, init, noise=NoiseSpec(0.2, clock="time", method="sampled",
                                                   dt=1.0)) == "dense"
     assert kernel_of(paper, init, remedy=Remedy("dither", 0.4)) == "queue"

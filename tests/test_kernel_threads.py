@@ -46,7 +46,7 @@ def test_an_exception_in_a_call_is_raised_and_stops_the_others():
 def _queue_run(plant, noise, monkeypatch, variant):
     from refsync import simulation as S
     from refsync.kernels import queue as Q
-    monkeypatch.setattr(S, "KERNEL", "auto")
+    monkeypatch.setattr(S, "KERNEL", "queue")  # ("auto": N = 2 takes a small-N kernel)
     if variant is not None:
         monkeypatch.setattr(Q, "uses_distance_norack", lambda options, stages: variant)
     return S.simulate(plant, 3e4, [[0.0, 2.5, 0.068]], noise=noise, n=3, seed=12, threads=2,
