@@ -11,7 +11,9 @@ from refsync.noise.thickening import NoiseSpec
 SCENARIOS = {
     # name: (preset, n_cases, eps, clock, method, dt, kernel, n, t_end, init); the "_queue"
     # scenarios of N = 2 force the event queue ("auto" runs kernels/small.py there, which
-    # gives these events to rounding: tests/test_kernel_small.py)
+    # gives these events to rounding: tests/test_kernel_small.py); the noisy time and arclength
+    # runs force the dense kernel ("auto" runs kernels/small_clock.py at N = 2, which draws
+    # differently: the same law, other events; tests/test_kernel_small_clock.py)
     "paper_det_queue": ("paper", None, 0.0, "distance", "exact", None, "queue", 1, 3000.0,
                         [0.0, 2.5, 0.8]),
     "paper_det_dense": ("paper", None, 0.0, "distance", "exact", None, "dense", 1, 3000.0,
@@ -20,15 +22,15 @@ SCENARIOS = {
                          [1.0, 3.0, 0.5]),
     "paper_dist_dense": ("paper", None, 0.1, "distance", "exact", None, "dense", 3, 3000.0,
                          [1.0, 3.0, 0.5]),
-    "paper_time_dense": ("paper", None, 0.2, "time", "exact", None, "auto", 2, 1500.0,
+    "paper_time_dense": ("paper", None, 0.2, "time", "exact", None, "dense", 2, 1500.0,
                          [1.0, 3.0, 0.5]),
-    "paper_arc_dense": ("paper", None, 0.2, "arclength", "exact", None, "auto", 2, 800.0,
+    "paper_arc_dense": ("paper", None, 0.2, "arclength", "exact", None, "dense", 2, 800.0,
                         [1.0, 3.0, 0.5]),
     # Longer runs (a few hundred events) of the time and arclength clocks, stored with the
     # code of main at e3f2e00 (adaptive quadrature) by tests/data/make_clock_expected.py.
-    "paper_time_long": ("paper", None, 0.1, "time", "exact", None, "auto", 2, 1.2e4,
+    "paper_time_long": ("paper", None, 0.1, "time", "exact", None, "dense", 2, 1.2e4,
                         [1.0, 3.0, 0.5]),
-    "paper_arc_long": ("paper", None, 0.1, "arclength", "exact", None, "auto", 2, 1.2e4,
+    "paper_arc_long": ("paper", None, 0.1, "arclength", "exact", None, "dense", 2, 1.2e4,
                        [1.0, 3.0, 0.5]),
     "paper_sampled": ("paper", None, 0.2, "time", "sampled", 1.0, "auto", 2, 1500.0,
                       [1.0, 3.0, 0.5]),
