@@ -43,12 +43,17 @@ def _paired(exact, sampled, j_max):
 
 
 @pytest.mark.parametrize("clock", CLOCKS)
-def test_first_order_convergence_event_by_event(paper, clock):
+def test_first_order_convergence_event_by_event(paper, clock, monkeypatch):
     """Same seed, the first four switchings of 300 trajectories: the sampled switching point
     lies within a couple of steps' travel of the exact one (|dT/dt| <= MAX_RATE), and the
-    median error shrinks about tenfold from DT = 0.1 s to DT = 0.01 s (first order)."""
+    median error shrinks about tenfold from DT = 0.1 s to DT = 0.01 s (first order). The exact
+    run takes the dense kernel, which draws as the sampled method does (one draw per
+    switching; kernels/small_clock.py thins the hazard, with other draws)."""
     kw = dict(n=300, seed=8, threads=1)
+    import refsync.simulation as S
+    monkeypatch.setattr(S, "KERNEL", "dense")
     exact = refsync.simulate(paper, 400.0, START, noise=NoiseSpec(0.1, clock=clock), **kw)
+    monkeypatch.setattr(S, "KERNEL", "auto")
     medians = []
     for dt in (0.1, 0.01):
         sampled = refsync.simulate(paper, 400.0, START,
