@@ -88,7 +88,7 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      OPT_FOLD, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0,
                      RUN_T_END, STAGE_ALPHA, STAGE_BETA)
 from . import hazard, rng as rng_streams
-from .small import LB_ABS, LB_REL, _inlined
+from .small import LB_ABS, LB_REL, _inlined, _slow_cross
 from .summaries import fold_event, fold_room
 from .threads import for_each_trajectory
 
@@ -101,8 +101,7 @@ INF = math.inf
 open_cross = flows.open_cross
 # The speed of the arclength clock and the random draws, inlined as well: a call passes arrays
 # (their reference counts) and costs more than the arithmetic.
-(clock_speed, speed_rates) = _inlined(hazard, ("clock_speed", "speed_rates", "_open_rate",
-                                               "_case_rate"))[:2]
+clock_speed = _inlined(hazard, ("clock_speed", "_open_rate"))[0]
 (uniform01, exponential) = _inlined(rng_streams, ("uniform01", "exponential", "next_u64"))[:2]
 
 # How a case's switching is found while its valve keeps its value.
@@ -132,11 +131,10 @@ def case_kind(valve_q, eps_q, clock, a, b, T_u):
 
 
 @njit(inline="always")
-def _rate_bound(d_a, d_f, rate, span, upper):
-    """Bound of |T'| over a window of ``span`` s where T'(s) = exp(-rate s) D(s) with D
-    monotone, from T' at its ends (d_a, d_f): the upper bound if ``upper``, else the lower
-    one (0 where T' may change sign)."""
-    E = math.exp(rate * span)
+def _rate_bound(d_a, d_f, E, upper):
+    """Bound of |T'| over a window of span s where T'(s) = exp(-rate s) D(s) with D monotone,
+    from T' at its ends (d_a, d_f) and E = exp(rate span): the upper bound if ``upper``, else
+    the lower one (0 where T' may change sign)."""
     Da = abs(d_a)
     Df = abs(d_f) * E
     if upper:
@@ -218,7 +216,8 @@ def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pinf, dP, alpha, limit, guess_f
     span = s_f - s_a
     if not (direction * d_a > 0.0 and direction * d_f > 0.0):
         return SETUP_FALLBACK, s_a, s_f, 0.0, 0.0
-    m = _rate_bound(d_a, d_f, rate, span, False) * (1.0 - BOUND_RTOL) - 1e-15 * scale
+    E_self = math.exp(rate * span)
+    m = _rate_bound(d_a, d_f, E_self, False) * (1.0 - BOUND_RTOL) - 1e-15 * scale
     if not m > MIN_RATE_SHARE * max(abs(d_a), abs(d_f)):
         return SETUP_FALLBACK, s_a, s_f, 0.0, 0.0
     if clock != CLOCK_ARCLENGTH:
@@ -226,7 +225,7 @@ def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pinf, dP, alpha, limit, guess_f
     # The speed's upper bound C: |P'| = alpha |dP| exp(-alpha s) is largest at s_a; every
     # temperature's rate is exp(-rate s) times a monotone function (as above).
     acc = (alpha * dP * Ea) ** 2
-    acc += _rate_bound(d_a, d_f, rate, span, True) ** 2
+    acc += _rate_bound(d_a, d_f, E_self, True) ** 2
     for p in range(Vr.shape[0]):
         if p == q:
             continue
@@ -236,13 +235,14 @@ def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pinf, dP, alpha, limit, guess_f
             fp = cs[p, CASE_F]
             Tpa = open_state(Tcur[p], kp, gp, fp, Pinf, dP, alpha, s_a)[0]
             Tpf = open_state(Tcur[p], kp, gp, fp, Pinf, dP, alpha, s_f)[0]
-            Mp = _rate_bound(-kp * Tpa + gp * P_a + fp, -kp * Tpf + gp * P_f + fp, kp, span,
-                             True)
+            Mp = _rate_bound(-kp * Tpa + gp * P_a + fp, -kp * Tpf + gp * P_f + fp,
+                             math.exp(kp * span), True)
         else:
             # dT/ds = (b - a T) exp(-a s): largest in magnitude at s_a (a > 0).
             ap = cs[p, CASE_A]
             Mp = abs(cs[p, CASE_B] - ap * Tcur[p]) * math.exp(-ap * s_a)
-            Mp *= max(1.0, math.exp(-ap * span))
+            if ap < 0.0:
+                Mp *= math.exp(-ap * span)  # (then largest at s_f)
         acc += Mp * Mp
     C = math.sqrt(acc) * (1.0 + BOUND_RTOL) + 1e-300
     return SETUP_THIN, s_a, s_f, m / C, Ef
@@ -376,13 +376,16 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
     gnew = np.zeros(N, dtype=np.int8)
     gtxf = np.full(N, -INF)     # forced point found in the previous mode (abs. s): a guess
     glb = np.zeros(N)           # the lower bound of the entry its setup is taken at
+    fresh = np.zeros(N, dtype=np.int8)  # open: its window not found since its opening
+    s_open = np.full(N, -INF)   # forced point found at the previous opening, s after it
+    s_slow = np.full(N, -INF)   # the transient-free crossing then, s
     cin = np.zeros(N)           # closed, thinning: entry into the band and forced point, s
     cfp = np.zeros(N)           # after tref (closed forms: the flow does not involve P)
     hz = np.empty((N, HZ_COLS))  # fallback: Lambda on the window (kernels/hazard.py)
     win_in = np.full(N, INF)
     win_out = np.full(N, INF)
     Tcur = np.empty(N)          # temperatures at t_now (the thinning cases', all for arclength)
-    r0 = np.zeros(N)            # arclength: dT/ds at t_now (hazard.speed_rates)
+    r0 = np.zeros(N)            # arclength: dT/ds at t_now (as hazard.speed_rates)
     xs = np.empty(N)            # states at the switching instant
     msum = 0.0
     n_gen = 0
@@ -461,7 +464,9 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     if kind[q] != KIND_GENERAL:
                         Tcur[q] = Tref[q] if Vr[q] else _closed_temp(
                             cs, q, Tref[q], (t_now - tref[q]) + (tc - cref[q]))
-                speed_rates(r0, Tcur, Vr, cs, Pinf, dP, alpha)
+                for q in range(N):
+                    r0[q] = (-cs[q, CASE_K] * Tcur[q] + cs[q, CASE_G] * Pn + cs[q, CASE_F]
+                             if Vr[q] else cs[q, CASE_B] - cs[q, CASE_A] * Tcur[q])
             for q in range(N):
                 sx_q = INF
                 gp[q] = INF
@@ -507,11 +512,25 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                     # No draw here: the window, and the start of its process (or fallback).
                     lim = bound + max(TIE_ATOL, TIE_RTOL * bound)
                     guess_f = gtxf[q] - (t_now + tc) if gtxf[q] > -INF else -INF
+                    x0 = -INF
+                    if fresh[q]:
+                        # At an opening: the forced point found at the previous opening,
+                        # shifted by the change of the transient-free crossing (as
+                        # kernels/small.py).
+                        x0 = _slow_cross(Tcur[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F],
+                                         Pinf, dP, alpha, cs[q, CASE_TL] - cs[q, CASE_EPS])
+                        if s_open[q] > -INF and x0 > -INF:
+                            guess_f = s_open[q] + (x0 - s_slow[q])
                     age = (tref[q] - t_now) + (cref[q] - tc)
                     status, s_a, s_f, rho, Ef = _thinning_setup(
                         q, clock, Tcur, Vr, cs, cs[q, CASE_EPS], Pinf, dP, alpha, lim, guess_f,
                         glb[q], age + cin[q], age + cfp[q])
                     gp[q] = INF
+                    if fresh[q] and status != SETUP_SKIP:
+                        fresh[q] = 0
+                        if x0 > -INF and s_f < INF:
+                            s_open[q] = s_f
+                            s_slow[q] = x0
                     if status == SETUP_THIN:
                         gst[q] = TH_START
                         gsa[q] = s_a
@@ -659,6 +678,7 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
             if kind[q] == KIND_LEVEL:
                 Lv[q] = cs[q, CASE_TL] if v else cs[q, CASE_TU]
                 tx[q] = -INF
+            fresh[q] = v
             if not v:
                 tref[q] = t_now
                 cref[q] = tc
