@@ -68,8 +68,10 @@ NOISE_THIN* (:mod:`refsync.kernels.layout`) between calls; a case whose process 
 started yet starts it from the state at the next call's start, at the same s_a.
 
 Cost per event (paper preset, time clock): the closed valves' closed form, and per open valve
-its two band crossings, one draw of E and on average a little over one candidate (about
-1 + (1 - m / u'(s_f)) of them: the window is short, so m is close to u').
+its two band crossings, one draw of E and about one candidate (near the forced point a
+candidate is kept with probability about m / u'(s_f), close to 1 on a short window). Counted
+on ``refsync bench --preset paper --epsilon 0.1 --n 100 --t-end 1e6``: 1.01 candidates per
+thinned switching under the time clock, 1.05 under arclength (1.4 windows set up per event).
 """
 import math
 
