@@ -90,11 +90,25 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      OPT_FOLD, OPT_RECORD_EVENTS, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0,
                      RUN_T_END, STAGE_ALPHA, STAGE_BETA)
 from . import hazard, rng as rng_streams
-from .small import LB_ABS, LB_REL, _inlined, _slow_cross
+from .small import LB_ABS, LB_REL, _inlined
 from .summaries import fold_event, fold_room
 from .threads import for_each_trajectory
 
 INF = math.inf
+
+
+@njit(cache=True)
+def transient_free_cross(T0, k, g, f, Pinf, dP, alpha, L):
+    """The open valve's crossing of L (s) with the pressure transient dropped:
+    T(s) = Tinf + A exp(-k s) + B exp(-alpha s) without the B term; -inf where it has none.
+    The starting point of the opening guess (as kernels/small.py's before issue 12's
+    third session, which now shifts the previous opening's crossing without a log)."""
+    if not (k > 0.0 and k != alpha):
+        return -INF
+    Tinf = (g * Pinf + f) / k
+    q = (T0 - Tinf - g * dP / (k - alpha)) / (L - Tinf)
+    return math.log(q) / k if q > 1.0 else -INF
+
 
 (closed_cross_up, open_cross_guess, open_state, temp_closed, frozen_cross, phi, psi,
  _newton_bracketed) = _inlined(flows, ("closed_cross_up", "open_cross_guess", "open_state",
@@ -519,7 +533,7 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                         # At an opening: the forced point found at the previous opening,
                         # shifted by the change of the transient-free crossing (as
                         # kernels/small.py).
-                        x0 = _slow_cross(Tcur[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F],
+                        x0 = transient_free_cross(Tcur[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F],
                                          Pinf, dP, alpha, cs[q, CASE_TL] - cs[q, CASE_EPS])
                         if s_open[q] > -INF and x0 > -INF:
                             guess_f = s_open[q] + (x0 - s_slow[q])
