@@ -20,8 +20,8 @@ Only where it can pay and is safe: Linux (``fork``: the child starts with every 
 imported, and gives nothing back but the cache files), no other thread running in this
 process (forking a threaded process can deadlock the child), numba's JIT not disabled,
 and the simulation kernel not in the cache yet. Otherwise nothing is forked and every kernel
-compiles when it is first called, as before. Nor where no core looks free (the load average
-above the cores less one: the child would only compete). The environment variable
+compiles when it is first called, as before. Nor where no second core is free (fewer than two
+cores, or the load average at their count or above: the child would only compete). The environment variable
 ``REFSYNC_COLD_OVERLAP`` overrides the load test: ``1`` forks whatever the load, ``0`` never
 (benchmarks/cold_start.py compares). The
 results are the same either way: the same kernels run, only compiled elsewhere
@@ -52,11 +52,16 @@ def cached(dispatcher) -> bool:
 
 
 def _idle_core() -> bool:
-    """Whether another core looks free: the 1-minute load average at most cores - 1. On a
-    busy machine the child mostly adds its own work (measured at load 3 to 4 on 2 cores: 2
-    to 4 CPU s more per cold Quickstart for at most 1.5 s less wall time)."""
+    """Whether a second core is usable and not saturated: at least 2 cores for this process
+    and a 1-minute load average below their count. On a saturated machine the child mostly
+    adds its own work (measured at load 3 to 4 on 2 cores: 2 to 4 CPU s more per cold
+    Quickstart for at most 1.5 s less wall time). Not "at most cores - 1": the Quickstart runs
+    right after ``pip install``, whose own work lifts the 1-minute average to about 1 for a
+    while on an otherwise idle machine."""
     try:
-        return os.getloadavg()[0] <= (os.cpu_count() or 1) - 1
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+            else (os.cpu_count() or 1)
+        return cores >= 2 and os.getloadavg()[0] < cores
     except OSError:
         return False
 
