@@ -667,8 +667,11 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
         with interrupt.sigint_deferred():
             if threads_here is not None:
                 threads_here.stop()
-                if results is not None:
-                    results.close()  # restores the GIL switch interval
+            if results is not None:
+                # Now, while the client is up: ChunkThreads.results restores the GIL switch
+                # interval, _execute cancels the futures not done (left to the garbage
+                # collector, it ran after client.close() and printed a traceback).
+                results.close()
             if client is not None:
                 client.close()
             if cluster is not None:
@@ -781,7 +784,9 @@ def _execute(client, jobs: list[dict], run_id: str, runner=None):
             yield fut.result()
             fut.release()
     finally:
-        client.cancel([f for f in futures if not f.done()])
+        # The client may be closing already (a Ctrl-C): the run is over either way.
+        with contextlib.suppress(Exception):
+            client.cancel([f for f in futures if not f.done()])
 
 
 __all__ = ["run_sweep", "run_tasks", "load_sweep", "SweepResult", "SweepError", "run_chunk",
