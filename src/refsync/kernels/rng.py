@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit, uint64
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _rotl(x, k):
     return (x << uint64(k)) | (x >> uint64(64 - k))
 

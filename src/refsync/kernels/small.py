@@ -28,7 +28,8 @@ loop"). Per switching event:
   frozen-pressure bracket is computed only where a step needs it (under 1 % of the calls on
   the presets), and :func:`refsync.kernels.flows.open_cross` decides where it is not finite.
 * The flow helpers called per event (:func:`open_eval`, :func:`frozen_cross_inv`,
-  :func:`halley_lazy`, ...) are numba ``inline="always"`` versions of
+  :func:`halley_lazy`, ...) are inlined versions (numba's ``forceinline``: LLVM's
+  ``alwaysinline``) of
   :mod:`refsync.kernels.flows`' own functions with the per-case reciprocals 1/k, 1/a,
   1/(alpha - k) and b/a computed once per call, one division per Halley step and log1p as
   one log (:func:`fast_log1p`): divisions were the longest links of the per-event chain. They
@@ -70,15 +71,19 @@ INF = math.inf
 
 def _inlined(module, names):
     """The numba functions ``names`` of ``module`` (and their calls among themselves) compiled
-    once more to be inlined where this kernel calls them (numba's ``inline="always"``): the
-    same source and the same arithmetic, without a function call per flow evaluation. numba
-    does not inline across compiled functions otherwise; on the paper preset the calls cost
-    12 % of the kernel's time (docs/performance.md, "Against a plain C loop")."""
+    once more to be inlined where this kernel calls them (numba's ``forceinline``): the
+    same source and the same arithmetic, without a function call per flow evaluation. LLVM
+    does not inline them otherwise (they are over its size threshold); on the paper preset the
+    calls cost 12 % of the kernel's time (docs/performance.md, "Against a plain C loop").
+    ``forceinline`` rather than numba's own ``inline="always"``: that one copies the callee's
+    IR into every call site, types and lowers each copy anew, and made the cold compile of
+    this kernel 10 s longer (30.3 s against 20.6 s CPU) and of the time-clock kernel 42 s
+    longer (105 s against 63 s), for the same speed (docs/performance.md, "Cold start")."""
     scope = dict(vars(module))
     for name in names:
         py = getattr(module, name)
         py = getattr(py, "py_func", py)  # the plain function under NUMBA_DISABLE_JIT
-        scope[name] = njit(inline="always")(types.FunctionType(py.__code__, scope, name,
+        scope[name] = njit(forceinline=True)(types.FunctionType(py.__code__, scope, name,
                                                                py.__defaults__, py.__closure__))
     return [scope[name] for name in names]
 
@@ -121,7 +126,7 @@ def _open_temp(cs, q, T, Pinf, dP, alpha, s):
 # brentq.
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def fast_log1p(u):
     """log(1 + u) for finite u > -1 from one ``log``. With w = fl(1 + u) and
     e = u - (w - 1): for |u| <= 1 this is Fast2Sum (w - 1 is exact by Sterbenz, w in
@@ -138,7 +143,7 @@ def fast_log1p(u):
     return math.log(w) + corr
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
     """:func:`refsync.kernels.flows.closed_cross_up` with 1/a and b/a (``Tsat``, degrees C)
     given: the first s >= 0 with T(s) >= L (inf if never)."""
@@ -149,7 +154,7 @@ def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
     return fast_log1p((L - T0) / (Tsat - L)) * inv_a
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def closed_temp_inv(T0, a, Tsat, s):
     """Closed-valve temperature s seconds after T0: T0 + expm1(-a s) (T0 - b/a), the closed
     form of :func:`refsync.kernels.flows.temp_closed` with one transcendental call and no
@@ -157,7 +162,7 @@ def closed_temp_inv(T0, a, Tsat, s):
     return T0 + math.expm1(-a * s) * (T0 - Tsat)
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
     """(T(s), P(s)) of the open-valve flow: :func:`refsync.kernels.flows.open_state` with
     1/k (``inv_k``) and 1/(alpha - k) (``inv_r``) given; ``far`` says |alpha - k| >=
@@ -177,7 +182,7 @@ def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
     return T, Pinf + dP * (1.0 + ea)
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
     """:func:`refsync.kernels.flows.frozen_cross` with 1/k given (one division)."""
     gap = L - T0
@@ -195,7 +200,7 @@ def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
     return -fast_log1p(-ky) * inv_k
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, inv_k,
                      inv_r, far):
     """:func:`refsync.kernels.flows._newton_bracketed` with one division per step: the Halley
@@ -246,7 +251,7 @@ def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, 
     return hi
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, guess, inv_k,
                 inv_r, far):
     """The first crossing of L by the open flow (direction*(T(s) - L) >= 0), as
