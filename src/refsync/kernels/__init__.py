@@ -61,6 +61,16 @@ Conventions for packed arrays
 * The simulation kernels (``ensemble``, ``queue``) take the whole case table (with
   CASE_EPS), the stage table and the controller; the intensity kernels read the case columns
   before CASE_EPS and one stage row (MANIFOLD_ALPHA, MANIFOLD_BETA).
+
+Compilation options (cold start: ``benchmarks/cold_start.py``, docs/performance.md)
+-----------------------------------------------------------------------------------
+* Every function is compiled with ``no_cfunc_wrapper=True``: numba otherwise builds a
+  C-callable wrapper around each one, used only where a function is passed as a first-class
+  value (nowhere here); it cost 2.6 s of the distance kernel's 20.6 s cold compile.
+* Helpers called per event are ``forceinline=True`` (LLVM's ``alwaysinline``), never numba's
+  ``inline="always"``, which copies, types and lowers the callee's IR anew at every call site
+  (10 s more cold compile for the distance kernel, 42 s for the time-clock one, same speed).
+* Helpers that Python never calls (the intensity kernels') also skip the CPython wrapper.
 """
 
 import hashlib as _hashlib

@@ -9,12 +9,12 @@ import numpy as np
 from numba import njit, uint64
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def _rotl(x, k):
     return (x << uint64(k)) | (x >> uint64(64 - k))
 
 
-@njit
+@njit(no_cfunc_wrapper=True)
 def next_u64(s):
     """Advance the state ``s`` (uint64[4], in place) and return 64 random bits."""
     result = _rotl(s[1] * uint64(5), 7) * uint64(9)
@@ -28,13 +28,13 @@ def next_u64(s):
     return result
 
 
-@njit
+@njit(no_cfunc_wrapper=True)
 def uniform01(s):
     """A double uniform on [0, 1) with 53 random bits."""
     return float(next_u64(s) >> uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit
+@njit(no_cfunc_wrapper=True)
 def exponential(s):
     """A draw of Exp(1): -log(1 - U) with U uniform on [0, 1)."""
     return -math.log1p(-uniform01(s))

@@ -83,7 +83,7 @@ def _inlined(module, names):
     for name in names:
         py = getattr(module, name)
         py = getattr(py, "py_func", py)  # the plain function under NUMBA_DISABLE_JIT
-        scope[name] = njit(forceinline=True)(types.FunctionType(py.__code__, scope, name,
+        scope[name] = njit(forceinline=True, no_cfunc_wrapper=True)(types.FunctionType(py.__code__, scope, name,
                                                                py.__defaults__, py.__closure__))
     return [scope[name] for name in names]
 
@@ -97,13 +97,13 @@ LB_ABS = 1e-9
 LB_REL = 1e-12
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _closed_temp(cs, q, Tref, d):
     """Temperature (degrees C) of closed case q d seconds after its stored state Tref."""
     return temp_closed(Tref, cs[q, CASE_A], cs[q, CASE_B], d)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _open_temp(cs, q, T, Pinf, dP, alpha, s):
     """Temperature (degrees C) of open case q s seconds into the mode (Pinf, dP, alpha), from
     T now."""
@@ -126,7 +126,7 @@ def _open_temp(cs, q, T, Pinf, dP, alpha, s):
 # brentq.
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def fast_log1p(u):
     """log(1 + u) for finite u > -1 from one ``log``. With w = fl(1 + u) and
     e = u - (w - 1): for |u| <= 1 this is Fast2Sum (w - 1 is exact by Sterbenz, w in
@@ -143,7 +143,7 @@ def fast_log1p(u):
     return math.log(w) + corr
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
     """:func:`refsync.kernels.flows.closed_cross_up` with 1/a and b/a (``Tsat``, degrees C)
     given: the first s >= 0 with T(s) >= L (inf if never)."""
@@ -154,7 +154,7 @@ def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
     return fast_log1p((L - T0) / (Tsat - L)) * inv_a
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def closed_temp_inv(T0, a, Tsat, s):
     """Closed-valve temperature s seconds after T0: T0 + expm1(-a s) (T0 - b/a), the closed
     form of :func:`refsync.kernels.flows.temp_closed` with one transcendental call and no
@@ -162,7 +162,7 @@ def closed_temp_inv(T0, a, Tsat, s):
     return T0 + math.expm1(-a * s) * (T0 - Tsat)
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
     """(T(s), P(s)) of the open-valve flow: :func:`refsync.kernels.flows.open_state` with
     1/k (``inv_k``) and 1/(alpha - k) (``inv_r``) given; ``far`` says |alpha - k| >=
@@ -182,7 +182,7 @@ def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
     return T, Pinf + dP * (1.0 + ea)
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
     """:func:`refsync.kernels.flows.frozen_cross` with 1/k given (one division)."""
     gap = L - T0
@@ -200,7 +200,7 @@ def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
     return -fast_log1p(-ky) * inv_k
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, inv_k,
                      inv_r, far):
     """:func:`refsync.kernels.flows._newton_bracketed` with one division per step: the Halley
@@ -251,7 +251,7 @@ def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, 
     return hi
 
 
-@njit(forceinline=True)
+@njit(forceinline=True, no_cfunc_wrapper=True)
 def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, guess, inv_k,
                 inv_r, far):
     """The first crossing of L by the open flow (direction*(T(s) - L) >= 0), as
@@ -316,7 +316,7 @@ def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, gu
 
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
 # division by zero would be a bug either way; the results are the same).
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
 def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
                   counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold):
     """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is

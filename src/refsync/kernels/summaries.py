@@ -85,7 +85,7 @@ def _clip(t, lo, hi):
     return min(max(t, lo), hi)
 
 
-@njit(cache=True, forceinline=True)
+@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
 def fold_room(r, fold):
     """Events trajectory r may still fold before its dwell-run buffer must be flushed."""
     run_f = fold[3]
@@ -93,7 +93,7 @@ def fold_room(r, fold):
     return run_f.shape[1] - acc_i[r, AI_RUNS_NEW]
 
 
-@njit(cache=True, forceinline=True)
+@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
 def fold_stage_change(r, t, p, fold):
     """Fold a stage change of the rack of trajectory r at time t (s), P = p (bar): no valve
     moves; inside an episode its P counts in the peak."""
@@ -103,7 +103,7 @@ def fold_stage_change(r, t, p, fold):
         acc_f[r, AF_EP_PEAK_T] = t
 
 
-@njit(cache=True, forceinline=True)
+@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
 def fold_event(r, t, case, new, p, fold):
     """Fold one valve event of trajectory r: at time t (s) valve ``case`` (0-based) switches
     to ``new`` (0/1) with P = p (bar)."""
@@ -145,7 +145,7 @@ def fold_event(r, t, case, new, p, fold):
 
 # Inlined into fold_event: a call passing eight arrays costs more than its body (measured:
 # 45 against 35 ns per folded event, paper preset, eps 0.15).
-@njit(cache=True, forceinline=True)
+@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
 def _count_episode(r, peak, start, fold_par, acc_f, acc_i, run_f, run_i):
     acc_f[r, AF_PEAK_SUM] += peak
     if peak > acc_f[r, AF_PEAK_MAX]:
