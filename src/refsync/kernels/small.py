@@ -71,14 +71,15 @@ INF = math.inf
 
 def _inlined(module, names):
     """The numba functions ``names`` of ``module`` (and their calls among themselves) compiled
-    once more to be inlined where this kernel calls them (numba's ``forceinline``): the
-    same source and the same arithmetic, without a function call per flow evaluation. LLVM
-    does not inline them otherwise (they are over its size threshold); on the paper preset the
-    calls cost 12 % of the kernel's time (docs/performance.md, "Against a plain C loop").
-    ``forceinline`` rather than numba's own ``inline="always"``: that one copies the callee's
-    IR into every call site, types and lowers each copy anew, and made the cold compile of
-    this kernel 10 s longer (30.3 s against 20.6 s CPU) and of the time-clock kernel 42 s
-    longer (105 s against 63 s), for the same speed (docs/performance.md, "Cold start")."""
+    once more to be inlined where this kernel calls them (numba's ``forceinline``, LLVM's
+    ``alwaysinline``): the same source and the same arithmetic, without a function call per
+    flow evaluation. Left to LLVM's own cost model the calls stay (they cost 12 % of the
+    kernel's time on the paper preset: docs/performance.md, "Against a plain C loop"; 6 % with no
+    helper inlined in one pair of runs of the fourth session). ``forceinline`` rather than numba's own
+    ``inline="always"``: that one copies the callee's IR into every call site and types and
+    lowers each copy anew; it made the cold compile of this kernel about 10 s longer and of
+    the time-clock kernel about 40 s longer, for the same speed (docs/performance.md, "Issue
+    12: where the targets stand (fourth session ...)")."""
     scope = dict(vars(module))
     for name in names:
         py = getattr(module, name)
