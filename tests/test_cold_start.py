@@ -107,8 +107,8 @@ def test_compiled_ahead_are_the_signatures_reproduce_runs():
         plant = refsync.preset("paper")
         cfg = ReproductionConfig.make(quick=True, n=2, t_intensity=2e4, t_end=2.2e4,
                                       prevalence_n=2, prevalence_t_end=1e4, threads=1)
-        C.compile_simulation(plant, refsync.NoiseSpec(epsilon=cfg.epsilon, clock=cfg.clock))
-        C.compile_analysis(plant)
+        C.compile_here(plant)
+        C.compile_child(plant, refsync.NoiseSpec(epsilon=cfg.epsilon, clock=cfg.clock))
         ahead = signatures()
         for name in ("small.run_one_small", "intensity.exact_intensity_kernel",
                      "intensity.samples_intensity_kernel", "intensity.dense_kernel",
@@ -120,4 +120,39 @@ def test_compiled_ahead_are_the_signatures_reproduce_runs():
         assert not new, new
         print("ok")
     """, {C.ENV_SWITCH: "0"})
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the overlap forks (Linux)")
+def test_the_child_loads_the_crossing_fallback_compiled_here(tmp_path):
+    # An empty cache: compile_crossing_fallback (in another process, as in the overlap) uses
+    # the signature the simulation kernel calls open_cross with, so compiling the simulation
+    # here loads it from the cache instead of compiling it again (else the split would only
+    # add work).
+    p = run_python("""
+        from numba.core import event
+        import refsync
+        from refsync.analysis import cold_start as C
+        from refsync.kernels import flows
+
+        other = C.fork_compile(C.compile_crossing_fallback)
+        assert other.active
+        other.wait()
+        assert other.status == 0 and C.cached(flows.open_cross) and not flows.open_cross.signatures
+        compiled = []
+
+        class Seen(event.Listener):
+            def on_start(self, ev):
+                compiled.append(ev.data["dispatcher"].py_func.__qualname__)
+
+            def on_end(self, ev):
+                pass
+
+        with event.install_listener("numba:compile", Seen()):
+            C.compile_child(refsync.preset("paper"), refsync.NoiseSpec(epsilon=0.1))
+        assert "run_one_small" in compiled, compiled
+        assert "open_cross" not in compiled and "_open_cross_search" not in compiled, compiled
+        assert flows.open_cross.stats.cache_hits, flows.open_cross.stats
+        print("ok")
+    """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), C.ENV_SWITCH: "1"})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr

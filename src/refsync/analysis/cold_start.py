@@ -8,13 +8,16 @@ them idles while the Quickstart compiles. The simulation kernel
 needed first and costs the most; the curve-intensity kernels
 (:mod:`refsync.kernels.intensity`) and the summaries' window close come later and do not
 depend on it. So :func:`overlapped` forks a child process that compiles the simulation
-kernels by a one-second simulation of the same kind (:func:`compile_simulation`; numba
-writes them to its cache), while this process compiles the intensity kernels on a small
-synthetic run (:func:`compile_analysis`: the same functions, the same argument types) and
-imports the plotting modules; :meth:`ColdStart.wait` then waits for the child, and the first
-simulation here (the orbit's) loads the kernels from the cache. The two processes compile
-a few small flow helpers both (``kernels/flows.py``), with the same signatures: they write
-the same cache entries.
+kernels by a one-second simulation of the same kind and then the dense evaluation of a
+trajectory and the summaries' window close (:func:`compile_child`; numba writes them to its
+cache), while this process compiles the small-N kernel's crossing fallback
+(:func:`compile_crossing_fallback`: numba loads a callee another process has cached while
+it types the caller) and the intensity kernels on a small synthetic run
+(:func:`compile_intensity`: the same functions, the same argument types) and imports the
+plotting modules (:func:`compile_here`); :meth:`ColdStart.wait` then waits for the child,
+and the first simulation here (the orbit's) loads the kernels from the cache. The two
+processes compile a few small flow helpers both (``kernels/flows.py``), with the same
+signatures: they write the same cache entries.
 
 Only where it can pay and is safe: Linux (``fork``: the child starts with every module already
 imported, and gives nothing back but the cache files), no other thread running in this
@@ -150,13 +153,36 @@ def fork_compile(function, *args) -> ColdStart:
         os._exit(code)
 
 
+def compile_child(plant, noise) -> None:
+    """What the forked child compiles: :func:`compile_simulation`, then the dense evaluation
+    of a trajectory and the summaries' window close (:func:`compile_trajectory`), which the
+    main process needs only after its first simulations."""
+    compile_simulation(plant, noise)
+    compile_trajectory(plant)
+
+
 def start_simulation_compile(plant, noise) -> ColdStart:
-    """:func:`fork_compile` of :func:`compile_simulation`, unless the simulation kernel is
-    cached already."""
+    """:func:`fork_compile` of :func:`compile_child`, unless the simulation kernel is cached
+    already."""
     from ..kernels.small import run_one_small
     if cached(run_one_small):
         return ColdStart(None)
-    return fork_compile(compile_simulation, plant, noise)
+    return fork_compile(compile_child, plant, noise)
+
+
+def compile_crossing_fallback() -> None:
+    """Compile :func:`refsync.kernels.flows.open_cross` (and its callees) with the signature
+    the small-N kernel calls it with (ten float64: ``halley_lazy``'s fallback where the
+    frozen-pressure bracket has no finite end), unless it is cached. The simulation kernel
+    calls it but does not inline it; numba loads a callee that another process has cached
+    while it types the caller, so compiled here it leaves the child's compile (measured: 2.6
+    CPU s here, the child's 13.3 s down to 9.9 s). ``tests/test_cold_start.py`` checks that
+    the child then does not compile it again."""
+    from numba import float64
+
+    from ..kernels import flows
+    if not cached(flows.open_cross):
+        flows.open_cross.compile((float64,) * 10)
 
 
 def synthetic_run(plant):
@@ -180,23 +206,45 @@ def synthetic_run(plant):
                                         "epsilon": 0.0, "n": 1})
 
 
-def compile_analysis(plant, planes=None) -> None:
-    """Compile what :func:`refsync.analysis.reproduction.reproduce_figure4` runs after its
-    simulations: the exact and sample-counting intensity kernels, the dense evaluation of a
-    trajectory, the summaries' window close (each on :func:`synthetic_run`, through the same
-    functions), and import the plotting modules."""
-    from ..kernels import summaries as KS
-    from ..summaries import empty_fold
-    from .intensity import DEFAULT_PLANES, dense_trajectory, intensity_planes
+def compile_intensity(plant, planes=None) -> None:
+    """Compile the exact and sample-counting curve-intensity kernels that
+    :func:`refsync.analysis.reproduction.reproduce_figure4` runs after its simulations (on
+    :func:`synthetic_run`, through the same functions) and import the plotting modules."""
+    from .intensity import DEFAULT_PLANES, intensity_planes
     run = synthetic_run(plant)
     for est in ("exact", "samples"):
         intensity_planes(run, planes or DEFAULT_PLANES, bins=2, estimators=(est,),
                          quantities=("arclength", "time"), interval=(0.0, 1.0), plant=plant)
-    dense_trajectory(run, 0, (1.0, 2.0), max_step=0.5, plant=plant)
-    KS.finish_window(empty_fold(plant.n_cases))
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot  # noqa: F401
+
+
+def compile_trajectory(plant) -> None:
+    """Compile the dense evaluation of a trajectory and the summaries' window close (on
+    :func:`synthetic_run`, through the same functions)."""
+    from ..kernels import summaries as KS
+    from ..summaries import empty_fold
+    from .intensity import dense_trajectory
+    run = synthetic_run(plant)
+    dense_trajectory(run, 0, (1.0, 2.0), max_step=0.5, plant=plant)
+    KS.finish_window(empty_fold(plant.n_cases))
+
+
+def compile_here(plant, planes=None) -> None:
+    """What this process compiles while the child compiles the simulation:
+    :func:`compile_crossing_fallback`, then :func:`compile_intensity`. The split balances the
+    two (measured CPU s, paper preset: child 9.9 simulation + 1.3 trajectory, here 2.6
+    crossing + about 8 intensity)."""
+    compile_crossing_fallback()
+    compile_intensity(plant, planes)
+
+
+def compile_analysis(plant, planes=None) -> None:
+    """Everything :func:`refsync.analysis.reproduction.reproduce_figure4` compiles after its
+    simulations, in this process: :func:`compile_intensity` and :func:`compile_trajectory`."""
+    compile_intensity(plant, planes)
+    compile_trajectory(plant)
 
 
 def overlapped(plant, noise) -> ColdStart:
@@ -206,7 +254,7 @@ def overlapped(plant, noise) -> ColdStart:
     child = start_simulation_compile(plant, noise)
     if child.active:
         try:
-            compile_analysis(plant)
+            compile_here(plant)
         except BaseException:
             child.stop()
             raise
