@@ -234,17 +234,10 @@ def compile_trajectory(plant) -> None:
 def compile_here(plant, planes=None) -> None:
     """What this process compiles while the child compiles the simulation:
     :func:`compile_crossing_fallback`, then :func:`compile_intensity`. The split balances the
-    two (measured CPU s, paper preset: child 9.9 simulation + 1.3 trajectory, here 2.6
-    crossing + about 8 intensity)."""
+    two (CPU s, paper preset, each measured in one process: child 9.9 simulation + 1.3
+    trajectory, here 2.6 crossing + 9.6 intensity)."""
     compile_crossing_fallback()
     compile_intensity(plant, planes)
-
-
-def compile_analysis(plant, planes=None) -> None:
-    """Everything :func:`refsync.analysis.reproduction.reproduce_figure4` compiles after its
-    simulations, in this process: :func:`compile_intensity` and :func:`compile_trajectory`."""
-    compile_intensity(plant, planes)
-    compile_trajectory(plant)
 
 
 def overlapped(plant, noise) -> ColdStart:
