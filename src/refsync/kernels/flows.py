@@ -193,7 +193,11 @@ def frozen_cross(T0, k, forcing, L, direction):
     return -math.log1p(-ky) / k
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+# forceinline=False said outright: numba passes a caller's forceinline on to callees that do
+# not set it, so the small-N kernel's inlined helpers would inline this general (and rarely
+# taken) search and its callees too, or not, depending on which process compiled it first
+# (analysis/cold_start.py compiles it apart).
+@njit(cache=True, no_cfunc_wrapper=True, forceinline=False)
 def open_cross(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
     """First s >= s_lo with direction*(T(s) - L) >= 0 for the open-valve flow; inf if never.
 
