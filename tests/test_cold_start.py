@@ -13,10 +13,33 @@ from refsync.analysis import cold_start as C
 SRC = os.path.join(os.path.dirname(__file__), os.pardir, "src")
 
 
+# Prepended to the code of run_python: ``with compiles() as names:`` lists the functions numba
+# compiles inside the block (numba's numba:compile events).
+COMPILES = """
+import contextlib as _contextlib
+from numba.core import event as _event
+
+
+@_contextlib.contextmanager
+def compiles():
+    names = []
+
+    class Seen(_event.Listener):
+        def on_start(self, ev):
+            names.append(ev.data["dispatcher"].py_func.__qualname__)
+
+        def on_end(self, ev):
+            pass
+
+    with _event.install_listener("numba:compile", Seen()):
+        yield names
+"""
+
+
 def run_python(code, env_extra=None, timeout=600):
     env = dict(os.environ, PYTHONPATH=os.path.abspath(SRC), **(env_extra or {}))
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                          text=True, timeout=timeout, env=env)
+    return subprocess.run([sys.executable, "-c", COMPILES + textwrap.dedent(code)],
+                          capture_output=True, text=True, timeout=timeout, env=env)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the overlap forks (Linux)")
@@ -26,7 +49,6 @@ def test_forked_child_compiles_into_the_cache_this_process_loads(tmp_path):
     p = run_python("""
         import math
         import numpy as np
-        from numba.core import event
         from refsync.analysis import cold_start as C
         from refsync.kernels.intensity import dense_kernel
         from refsync.kernels.layout import case_table, manifold_array
@@ -48,16 +70,7 @@ def test_forked_child_compiles_into_the_cache_this_process_loads(tmp_path):
         assert child.active
         child.wait()
         assert child.status == 0 and C.cached(dense_kernel)
-        compiled = []
-
-        class Seen(event.Listener):
-            def on_start(self, ev):
-                compiled.append(ev.data["dispatcher"].py_func.__name__)
-
-            def on_end(self, ev):
-                pass
-
-        with event.install_listener("numba:compile", Seen()):
+        with compiles() as compiled:
             out = evaluate()
         assert compiled == [] and dense_kernel.stats.cache_hits, (compiled, dense_kernel.stats)
         Pinf = (plant.beta + plant.cases[0].m) / plant.alpha
@@ -130,7 +143,6 @@ def test_the_child_loads_the_crossing_fallback_compiled_here(tmp_path):
     # here loads it from the cache instead of compiling it again (else the split would only
     # add work).
     p = run_python("""
-        from numba.core import event
         import refsync
         from refsync.analysis import cold_start as C
         from refsync.kernels import flows
@@ -139,16 +151,7 @@ def test_the_child_loads_the_crossing_fallback_compiled_here(tmp_path):
         assert other.active
         other.wait()
         assert other.status == 0 and C.cached(flows.open_cross) and not flows.open_cross.signatures
-        compiled = []
-
-        class Seen(event.Listener):
-            def on_start(self, ev):
-                compiled.append(ev.data["dispatcher"].py_func.__qualname__)
-
-            def on_end(self, ev):
-                pass
-
-        with event.install_listener("numba:compile", Seen()):
+        with compiles() as compiled:
             C.compile_child(refsync.preset("paper"), refsync.NoiseSpec(epsilon=0.1))
         assert "run_one_small" in compiled, compiled
         assert "open_cross" not in compiled and "_open_cross_search" not in compiled, compiled
