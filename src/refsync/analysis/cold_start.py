@@ -19,30 +19,27 @@ and the first simulation here (the orbit's) loads the kernels from the cache. Th
 processes compile a few small flow helpers both (``kernels/flows.py``), with the same
 signatures: they write the same cache entries.
 
-Only where it can pay and is safe: Linux (``fork``: the child starts with every module already
-imported, and gives nothing back but the cache files), no other thread running in this
-process (forking a threaded process can deadlock the child), numba's JIT not disabled,
-and the simulation kernel not in the cache yet. Otherwise nothing is forked and every kernel
-compiles when it is first called, as before. Nor where no second core is free (fewer than two
-cores, or the load average at their count or above: the child would only compete). The environment variable
-``REFSYNC_COLD_OVERLAP`` overrides the load test: ``1`` forks whatever the load, ``0`` never
-(benchmarks/cold_start.py compares). The
-results are the same either way: the same kernels run, only compiled elsewhere
+Only where it can pay and is safe (:mod:`refsync.forked`): Linux, no other thread running in
+this process, numba's JIT not disabled, and the simulation kernel not in the cache yet;
+otherwise nothing is forked and every kernel compiles when it is first called. Nor where no
+second core is free (fewer than two cores, or the load average at their count or above: the
+child would only compete). The environment variable ``REFSYNC_COLD_OVERLAP`` overrides the
+load test: ``1`` forks whatever the load, ``0`` never (benchmarks/cold_start.py compares).
+The results are the same either way: the same kernels run, only compiled elsewhere
 (``tests/test_cold_start.py``). A child that fails or takes longer than ``WAIT_S`` seconds
 costs nothing but its time: this process then compiles what is missing itself.
 """
 from __future__ import annotations
 
 import os
-import signal
-import sys
-import threading
-import time
 
 import numpy as np
 
-WAIT_S = 600.0  # s; a child still compiling then is stopped (this process compiles instead)
+from .. import forked
+
+WAIT_S = forked.WAIT_S  # s; a child still compiling then is stopped (this process compiles)
 ENV_SWITCH = "REFSYNC_COLD_OVERLAP"
+ColdStart = forked.Child  # a forked compiler (or none: ``pid`` None)
 
 
 def cached(dispatcher) -> bool:
@@ -62,62 +59,9 @@ def _idle_core() -> bool:
     right after ``pip install``, whose own work lifts the 1-minute average to about 1 for a
     while on an otherwise idle machine."""
     try:
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
-            else (os.cpu_count() or 1)
-        return cores >= 2 and os.getloadavg()[0] < cores
+        n = forked.cores()
+        return n >= 2 and os.getloadavg()[0] < n
     except OSError:
-        return False
-
-
-def _fork_possible() -> bool:
-    switch = os.environ.get(ENV_SWITCH, "")
-    return (sys.platform.startswith("linux") and hasattr(os, "fork")
-            and threading.active_count() == 1 and switch != "0"
-            and (switch == "1" or _idle_core())
-            and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0"))
-
-
-class ColdStart:
-    """A forked child compiling kernels into numba's cache (or none: ``pid`` None)."""
-
-    def __init__(self, pid: int | None):
-        self.pid = pid
-        self.status = None  # the child's exit status once waited for
-
-    @property
-    def active(self) -> bool:
-        return self.pid is not None
-
-    def wait(self, timeout: float = WAIT_S) -> None:
-        """Wait for the child (at most ``timeout`` s, then stop it)."""
-        if self.pid is None or self.status is not None:
-            return
-        deadline = time.monotonic() + timeout
-        while True:
-            pid, status = os.waitpid(self.pid, os.WNOHANG)
-            if pid:
-                self.status = status
-                return
-            if time.monotonic() > deadline:
-                self.stop()
-                return
-            time.sleep(0.02)
-
-    def stop(self) -> None:
-        """Stop the child if it still runs, and reap it."""
-        if self.pid is None or self.status is not None:
-            return
-        try:
-            os.kill(self.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        _, self.status = os.waitpid(self.pid, 0)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.stop()  # after an error here, the child's compilation is not waited for
         return False
 
 
@@ -133,24 +77,9 @@ def compile_simulation(plant, noise) -> None:
 
 def fork_compile(function, *args) -> ColdStart:
     """Fork a child that calls ``function(*args)`` (to compile kernels into numba's cache) and
-    leaves; returns at once. No child (``ColdStart(None)``) where forking is not safe (see the
-    module docstring)."""
-    if not _fork_possible():
-        return ColdStart(None)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    pid = os.fork()
-    if pid:
-        return ColdStart(pid)
-    code = 1
-    try:  # the child: compile, say nothing, leave without running the parent's exit handlers
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, 1)
-        os.dup2(devnull, 2)
-        function(*args)
-        code = 0
-    finally:
-        os._exit(code)
+    leaves; returns at once. No child (``ColdStart(None)``) where forking is not safe or no
+    core is idle (see the module docstring; :mod:`refsync.forked`)."""
+    return forked.fork_call(function, *args, switch_env=ENV_SWITCH, spare_core=_idle_core)
 
 
 def compile_child(plant, noise) -> None:

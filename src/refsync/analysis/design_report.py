@@ -22,7 +22,8 @@ def write_design(result, out, overwrite: bool = False, source: str = "--out") ->
     """Write design.nc, design.json, objectives.png, tradeoff.png and report.md (last) into
     ``out``, each atomically. Returns {name: path}."""
     from ..plots.design import plot_objectives, plot_tradeoff
-    from ..plots.io import save_figure
+    from ..kernels.threads import release_pool
+    from ..plots.io import save_figures
     from ..results.io import atomic_path, write_json_atomic
     out = check_outputs(out, overwrite, source)
     written = {}
@@ -31,8 +32,9 @@ def write_design(result, out, overwrite: bool = False, source: str = "--out") ->
     written["design.nc"] = out / "design.nc"
     write_json_atomic(out / "design.json", result.to_dict())
     written["design.json"] = out / "design.json"
-    written["objectives.png"] = save_figure(plot_objectives(result), out / "objectives.png")
-    written["tradeoff.png"] = save_figure(plot_tradeoff(result), out / "tradeoff.png")
+    release_pool()  # no idle kernel threads: the figures may be shared with a forked child
+    written.update(save_figures([("objectives.png", lambda: plot_objectives(result), 1.0),
+                                 ("tradeoff.png", lambda: plot_tradeoff(result), 1.0)], out))
     with atomic_path(out / REPORT_NAME) as tmp:
         tmp.write_text(report_text(result))
     written[REPORT_NAME] = out / REPORT_NAME

@@ -522,28 +522,30 @@ def _netcdf(ds, path: Path) -> None:
 def write_reproduction(rep: Reproduction, out, overwrite: bool = False) -> dict:
     """Write the PNGs, intensity.nc, prevalence.nc, summary.json and report.md (last) into
     ``out``, each atomically. Returns {name: path}."""
+    from ..kernels.threads import release_pool
     from ..plots import figure4 as F
     from ..plots.intensity import plot_intensity
-    from ..plots.io import save_figure
+    from ..plots.io import save_figures
     from ..plots.prevalence import plot_prevalence
     from ..results.io import write_json_atomic
     out = check_outputs(out, overwrite)
     t0 = time.perf_counter()
     ds = rep.intensity
-    written = {}
-
-    def save(fig, name):
-        written[name] = save_figure(fig, out / name, dpi=110)
-
-    save(F.plot_figure4(rep), "figure4.png")
-    save(plot_intensity(ds["exact_arclength_T_1_T_2"], log=True), "intensity_T1_T2.png")
-    save(plot_intensity(ds["exact_arclength_T_1_P"], log=True), "intensity_T1_P.png")
     t, x = F.trajectory_window(*rep.trajectory)
-    save(F.plot_trajectory(t, x, ("T_1", "T_2")), "trajectory_T1_T2.png")
-    save(F.plot_trajectory(t, x, ("T_1", "P")), "trajectory_T1_P.png")
-    save(F.plot_pressure_runs(rep), "pressure_runs.png")
-    save(F.plot_estimators(ds, "T_1_P"), "estimators_T1_P.png")
-    save(plot_prevalence(rep.prevalence), "prevalence.png")
+    # (name, figure, cost: seconds measured for each at the paper's setting, to share the
+    # rendering between two processes; plots/io.py)
+    jobs = [("figure4.png", lambda: F.plot_figure4(rep), 2.8),
+            ("intensity_T1_T2.png",
+             lambda: plot_intensity(ds["exact_arclength_T_1_T_2"], log=True), 0.4),
+            ("intensity_T1_P.png", lambda: plot_intensity(ds["exact_arclength_T_1_P"], log=True),
+             0.4),
+            ("trajectory_T1_T2.png", lambda: F.plot_trajectory(t, x, ("T_1", "T_2")), 0.3),
+            ("trajectory_T1_P.png", lambda: F.plot_trajectory(t, x, ("T_1", "P")), 0.3),
+            ("pressure_runs.png", lambda: F.plot_pressure_runs(rep), 1.8),
+            ("estimators_T1_P.png", lambda: F.plot_estimators(ds, "T_1_P"), 1.1),
+            ("prevalence.png", lambda: plot_prevalence(rep.prevalence), 0.2)]
+    release_pool()  # no idle kernel threads: the figures may be shared with a forked child
+    written = save_figures(jobs, out, dpi=110)
     rep.timings["plots"] = round(time.perf_counter() - t0, 3)
     t0 = time.perf_counter()
     enc = ds.copy()

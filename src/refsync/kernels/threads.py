@@ -44,6 +44,18 @@ def _executor(workers: int) -> ThreadPoolExecutor:
         return _pool
 
 
+def release_pool() -> None:
+    """Stop the kept threads (they are idle between calls; the next call starts new ones), so
+    that this process has no other Python thread, e.g. before it forks
+    (:mod:`refsync.forked`)."""
+    global _pool, _pool_workers
+    with _pool_lock:
+        if _pool is not None:
+            _pool.shutdown(wait=True)
+            _pool = None
+            _pool_workers = 0
+
+
 def for_each_trajectory(run_one, rows, threads: int | None = None) -> None:
     """Call ``run_one(r)`` for every trajectory index r in ``rows`` (ints), on ``threads``
     threads (default :func:`kernel_threads`). ``run_one`` should spend its time in a
