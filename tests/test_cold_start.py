@@ -159,3 +159,23 @@ def test_the_child_loads_the_crossing_fallback_compiled_here(tmp_path):
         print("ok")
     """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), C.ENV_SWITCH: "1"})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the overlap forks (Linux)")
+def test_claims_give_each_shared_unit_to_one_process(tmp_path, monkeypatch):
+    names = [f"unit{i}" for i in range(40)]
+    claims = C.Claims(names)
+    record = tmp_path / "child.txt"
+
+    def take_all():
+        record.write_text("\n".join(n for n in names if claims.take(n)))
+
+    monkeypatch.setenv(C.ENV_SWITCH, "1")
+    child = C.fork_compile(take_all)
+    assert child.active
+    mine = [n for n in reversed(names) if claims.take(n)]
+    child.wait()
+    assert child.succeeded
+    theirs = record.read_text().split()
+    assert sorted(mine + theirs) == sorted(names)  # every unit once, by one process or the other
+    assert not [n for n in names if claims.take(n)]  # all taken now

@@ -7,16 +7,17 @@ them idles while the Quickstart compiles. The simulation kernel
 (:func:`refsync.kernels.small.run_one_small` with its callees, the noise's first draws) is
 needed first and costs the most; the curve-intensity kernels
 (:mod:`refsync.kernels.intensity`) and the summaries' window close come later and do not
-depend on it. So :func:`overlapped` forks a child process that compiles the simulation
-kernels by a one-second simulation of the same kind and then the dense evaluation of a
-trajectory and the summaries' window close (:func:`compile_child`; numba writes them to its
-cache), while this process compiles the small-N kernel's crossing fallback
-(:func:`compile_crossing_fallback`: numba loads a callee another process has cached while
-it types the caller) and the intensity kernels on a small synthetic run
-(:func:`compile_intensity`: the same functions, the same argument types) and imports the
-plotting modules (:func:`compile_here`); :meth:`ColdStart.wait` then waits for the child,
-and the first simulation here (the orbit's) loads the kernels from the cache. The two
-processes compile a few small flow helpers both (``kernels/flows.py``), with the same
+depend on it. So :func:`overlapped` forks a child process
+that compiles the simulation kernels by a one-second simulation of the same kind
+(:func:`compile_child`; numba writes them to its cache), while this process compiles the
+small-N kernel's crossing fallback (:func:`compile_crossing_fallback`: numba loads a callee
+another process has cached while it types the caller) and the intensity kernels on a small
+synthetic run (:func:`compile_intensity`: the same functions, the same argument types) and
+imports the plotting modules (:func:`compile_here`). The dense evaluation of a trajectory and
+the summaries' window close, needed only after the first simulations, go to whichever process
+is free first (:data:`SHARED_UNITS`, :class:`Claims`). :meth:`ColdStart.wait` then waits for
+the child, and the first simulation here (the orbit's) loads the kernels from the cache. The
+two processes compile a few small flow helpers both (``kernels/flows.py``), with the same
 signatures: they write the same cache entries.
 
 Only where it can pay and is safe (:mod:`refsync.forked`): Linux, no other thread running in
@@ -82,21 +83,75 @@ def fork_compile(function, *args) -> ColdStart:
     return forked.fork_call(function, *args, switch_env=ENV_SWITCH, spare_core=_idle_core)
 
 
-def compile_child(plant, noise) -> None:
-    """What the forked child compiles: :func:`compile_simulation`, then the dense evaluation
-    of a trajectory and the summaries' window close (:func:`compile_trajectory`), which the
-    main process needs only after its first simulations."""
+class Claims:
+    """Units of compilation that the two processes share out as they come free: the first to
+    claim a unit compiles it, the other leaves it (a flag per unit in memory shared across the
+    fork, under a lock). Without claims (``None``) a process compiles every unit itself."""
+
+    def __init__(self, names):
+        import multiprocessing as mp
+        self.names = list(names)
+        self._lock = mp.Lock()
+        self._taken = mp.RawArray("b", len(self.names))
+
+    def take(self, name: str) -> bool:
+        """Claim unit ``name``: True for the first caller (which then compiles it). Also True
+        if the lock is not had within 5 s (a child killed while holding it): compiling a
+        unit twice writes the same cache entries, only the time is lost."""
+        i = self.names.index(name)
+        if not self._lock.acquire(timeout=5.0):
+            return True
+        try:
+            if self._taken[i]:
+                return False
+            self._taken[i] = 1
+            return True
+        finally:
+            self._lock.release()
+
+
+def _compile_dense(plant) -> None:
+    from .intensity import dense_trajectory
+    dense_trajectory(synthetic_run(plant), 0, (1.0, 2.0), max_step=0.5, plant=plant)
+
+
+def _compile_window(plant) -> None:
+    from ..kernels import summaries as KS
+    from ..summaries import empty_fold
+    KS.finish_window(empty_fold(plant.n_cases))
+
+
+# What either process may compile once its own share is done, in the child's order (the dense
+# evaluation of a trajectory, the summaries' window close): the child takes them after the
+# simulation, this process from the end after the intensity, so whichever is free first works
+# on: the two finish about together.
+SHARED_UNITS = {"dense_kernel": _compile_dense, "finish_window": _compile_window}
+
+
+def compile_shared(plant, claims: Claims | None, reverse: bool = False) -> None:
+    """Compile the :data:`SHARED_UNITS` that ``claims`` leaves to this process (all where
+    ``claims`` is None), in their order or the reverse."""
+    names = list(SHARED_UNITS)
+    for name in (reversed(names) if reverse else names):
+        if claims is None or claims.take(name):
+            SHARED_UNITS[name](plant)
+
+
+def compile_child(plant, noise, claims: Claims | None = None) -> None:
+    """What the forked child compiles: :func:`compile_simulation`, then the shared units it
+    claims (:func:`compile_shared`: the dense evaluation of a trajectory and the summaries'
+    window close, which the main process needs only after its first simulations)."""
     compile_simulation(plant, noise)
-    compile_trajectory(plant)
+    compile_shared(plant, claims)
 
 
-def start_simulation_compile(plant, noise) -> ColdStart:
+def start_simulation_compile(plant, noise, claims: Claims | None = None) -> ColdStart:
     """:func:`fork_compile` of :func:`compile_child`, unless the simulation kernel is cached
     already."""
     from ..kernels.small import run_one_small
     if cached(run_one_small):
         return ColdStart(None)
-    return fork_compile(compile_child, plant, noise)
+    return fork_compile(compile_child, plant, noise, claims)
 
 
 def compile_crossing_fallback() -> None:
@@ -149,34 +204,26 @@ def compile_intensity(plant, planes=None) -> None:
     import matplotlib.pyplot  # noqa: F401
 
 
-def compile_trajectory(plant) -> None:
-    """Compile the dense evaluation of a trajectory and the summaries' window close (on
-    :func:`synthetic_run`, through the same functions)."""
-    from ..kernels import summaries as KS
-    from ..summaries import empty_fold
-    from .intensity import dense_trajectory
-    run = synthetic_run(plant)
-    dense_trajectory(run, 0, (1.0, 2.0), max_step=0.5, plant=plant)
-    KS.finish_window(empty_fold(plant.n_cases))
-
-
-def compile_here(plant, planes=None) -> None:
+def compile_here(plant, planes=None, claims: Claims | None = None) -> None:
     """What this process compiles while the child compiles the simulation:
-    :func:`compile_crossing_fallback`, then :func:`compile_intensity`. The split balances the
-    two (CPU s, paper preset, each measured in one process: child 9.9 simulation + 1.3
-    trajectory, here 2.6 crossing + 9.6 intensity)."""
+    :func:`compile_crossing_fallback`, :func:`compile_intensity`, then the shared units the
+    child has not claimed yet (:func:`compile_shared`, from the end). CPU s, paper preset,
+    each measured in one process: child 9.9 simulation, here 2.6 crossing + 9.6 intensity;
+    the shared units 1.3 (dense 0.8, window 0.5)."""
     compile_crossing_fallback()
     compile_intensity(plant, planes)
+    compile_shared(plant, claims, reverse=True)
 
 
 def overlapped(plant, noise) -> ColdStart:
     """Start the child compiling the simulation kernels and compile the rest here (see the
     module docstring); call :meth:`ColdStart.wait` before the first simulation. Where no
     child is started, nothing is compiled ahead."""
-    child = start_simulation_compile(plant, noise)
+    claims = Claims(SHARED_UNITS)
+    child = start_simulation_compile(plant, noise, claims)
     if child.active:
         try:
-            compile_here(plant)
+            compile_here(plant, claims=claims)
         except BaseException:
             child.stop()
             raise
