@@ -162,20 +162,25 @@ def test_the_child_loads_the_crossing_fallback_compiled_here(tmp_path):
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the overlap forks (Linux)")
-def test_claims_give_each_shared_unit_to_one_process(tmp_path, monkeypatch):
-    names = [f"unit{i}" for i in range(40)]
-    claims = C.Claims(names)
-    record = tmp_path / "child.txt"
+def test_claims_give_each_shared_unit_to_one_process(tmp_path):
+    p = run_python(f"""
+        from refsync.analysis import cold_start as C
+        names = [f"unit{{i}}" for i in range(40)]
+        claims = C.Claims(names)
+        record = {str(tmp_path / "child.txt")!r}
 
-    def take_all():
-        record.write_text("\n".join(n for n in names if claims.take(n)))
+        def take_all():
+            with open(record, "w") as f:
+                f.write("\\n".join(n for n in names if claims.take(n)))
 
-    monkeypatch.setenv(C.ENV_SWITCH, "1")
-    child = C.fork_compile(take_all)
-    assert child.active
-    mine = [n for n in reversed(names) if claims.take(n)]
-    child.wait()
-    assert child.succeeded
-    theirs = record.read_text().split()
-    assert sorted(mine + theirs) == sorted(names)  # every unit once, by one process or the other
-    assert not [n for n in names if claims.take(n)]  # all taken now
+        child = C.fork_compile(take_all)
+        assert child.active
+        mine = [n for n in reversed(names) if claims.take(n)]
+        child.wait()
+        assert child.succeeded
+        theirs = open(record).read().split()
+        assert sorted(mine + theirs) == sorted(names)  # every unit once, by one process or the other
+        assert not [n for n in names if claims.take(n)]  # all taken now
+        print("ok", len(mine), len(theirs))
+    """, {C.ENV_SWITCH: "1"})
+    assert p.returncode == 0 and p.stdout.startswith("ok"), p.stderr

@@ -2,9 +2,11 @@
 files, byte for byte, whether a forked child renders a share or not; a child that fails or is
 stopped leaves neither a missing figure nor a temporary file behind."""
 import os
+import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +15,19 @@ from refsync.plots import io as PIO
 from refsync.results.io import atomic_path
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks (Linux)")
+HERE = os.path.dirname(os.path.abspath(__file__))
+SRC = os.path.join(HERE, os.pardir, "src")
+
+
+def in_fresh_process(scenario, tmp_path, **env):
+    """Run ``scenario(tmp_path)`` (a function of this module) in a new Python process: a
+    pytest worker has threads of its own (pytest-xdist), and refsync never forks a threaded
+    process."""
+    code = (f"import sys; sys.path[:0] = [{HERE!r}, {os.path.abspath(SRC)!r}]; "
+            f"import pathlib, test_plots_io as T; T.{scenario.__name__}(pathlib.Path({str(tmp_path)!r}))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300, env=dict(os.environ, **env))
+    assert p.returncode == 0, p.stderr
 
 
 def figure(k):
@@ -45,26 +60,25 @@ def test_share_out_balances_and_keeps_the_order():
     assert PIO.share_out([("a", None, 1.0)]) == ([("a", None, 1.0)], [])
 
 
-@linux_only
-def test_the_same_files_with_and_without_the_child(tmp_path, monkeypatch):
+def same_files_with_and_without_the_child(tmp_path: Path):
     serial, shared = tmp_path / "serial", tmp_path / "shared"
     serial.mkdir()
     shared.mkdir()
-    monkeypatch.setenv(PIO.FORK_SWITCH, "0")
+    os.environ[PIO.FORK_SWITCH] = "0"
     out0 = PIO.save_figures(jobs(), serial)
     forks = []
     real_fork = os.fork
-    monkeypatch.setattr(os, "fork", lambda: forks.append(1) or real_fork())
-    monkeypatch.setenv(PIO.FORK_SWITCH, "1")
+    os.fork = lambda: forks.append(1) or real_fork()
+    os.environ[PIO.FORK_SWITCH] = "1"
     out1 = PIO.save_figures(jobs(), shared)
+    os.fork = real_fork
     assert forks == [1]  # a child rendered a share
     assert list(out0) == list(out1) == [j[0] for j in jobs()]
     assert files(serial) == files(shared)  # byte for byte, no temporary file left
     assert len(files(shared)) == 5
 
 
-@linux_only
-def test_a_failing_child_leaves_its_share_to_this_process(tmp_path, monkeypatch):
+def failing_child_leaves_its_share(tmp_path: Path):
     parent = os.getpid()
 
     def build(k):
@@ -75,15 +89,14 @@ def test_a_failing_child_leaves_its_share_to_this_process(tmp_path, monkeypatch)
     ref, out = tmp_path / "ref", tmp_path / "out"
     ref.mkdir()
     out.mkdir()
-    monkeypatch.setenv(PIO.FORK_SWITCH, "0")
+    os.environ[PIO.FORK_SWITCH] = "0"
     PIO.save_figures(jobs(), ref)
-    monkeypatch.setenv(PIO.FORK_SWITCH, "1")
+    os.environ[PIO.FORK_SWITCH] = "1"
     PIO.save_figures(jobs(build), out)
     assert files(out) == files(ref)
 
 
-@linux_only
-def test_an_error_here_stops_the_child_and_leaves_no_part_files(tmp_path, monkeypatch):
+def error_here_stops_the_child(tmp_path: Path):
     parent = os.getpid()
 
     def build(k):
@@ -92,7 +105,7 @@ def test_an_error_here_stops_the_child_and_leaves_no_part_files(tmp_path, monkey
         time.sleep(30)  # the child's share: still rendering when this process fails
         return figure(k)
 
-    monkeypatch.setenv(PIO.FORK_SWITCH, "1")
+    os.environ[PIO.FORK_SWITCH] = "1"
     started = time.monotonic()
     with pytest.raises(ValueError, match="figure failed here"):
         PIO.save_figures(jobs(build), tmp_path)
@@ -100,8 +113,7 @@ def test_an_error_here_stops_the_child_and_leaves_no_part_files(tmp_path, monkey
     assert list(tmp_path.iterdir()) == []
 
 
-@linux_only
-def test_a_stopped_child_removes_the_file_it_was_writing(tmp_path, monkeypatch):
+def stopped_child_removes_its_file(tmp_path: Path):
     target = tmp_path / "result.bin"
 
     def write_slowly():
@@ -109,15 +121,25 @@ def test_a_stopped_child_removes_the_file_it_was_writing(tmp_path, monkeypatch):
             tmp.write_bytes(b"half")
             time.sleep(30)
 
-    monkeypatch.setenv("REFSYNC_TEST_FORK", "1")
+    os.environ["REFSYNC_TEST_FORK"] = "1"
     child = forked.fork_call(write_slowly, switch_env="REFSYNC_TEST_FORK")
     assert child.active
     deadline = time.monotonic() + 10
     while not list(tmp_path.glob(".result.bin.*.part")) and time.monotonic() < deadline:
         time.sleep(0.02)
+    assert list(tmp_path.glob(".result.bin.*.part"))  # the child is writing
     child.stop()  # SIGTERM: the child unwinds its atomic write
     assert not child.succeeded
     assert list(tmp_path.iterdir()) == []
+
+
+@linux_only
+@pytest.mark.parametrize("scenario", [same_files_with_and_without_the_child,
+                                      failing_child_leaves_its_share,
+                                      error_here_stops_the_child,
+                                      stopped_child_removes_its_file])
+def test_figures_shared_with_a_forked_child(scenario, tmp_path):
+    in_fresh_process(scenario, tmp_path)
 
 
 def test_no_fork_when_switched_off_threaded_or_without_a_spare_core(monkeypatch):
