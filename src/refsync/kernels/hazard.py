@@ -693,6 +693,10 @@ def hazard_represent(row, i, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, a
     # within its own length of the pole does.
     reach = POLE_REACH
     blocked = False  # the piece from sa to the pole failed: only shorter ones from sa
+    # The point counts as int64 values, not constants: numba compiles a callee once per
+    # literal argument (_fit and _others_speed_sq twice over, 5 CPU s of the cold compile).
+    n_few = np.int64(8)
+    n_many = np.int64(NCH)
     npc = 0
     cum = 0.0
     sa = s_in
@@ -703,13 +707,13 @@ def hazard_represent(row, i, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, a
             sb = s_out
             sing = True
         base = HZ_HEAD + npc * PIECE_COLS
-        n_used = 8
-        tail, scale, p1 = _fit(row, base, 8, i, sa, sb, sing, clock, Tr, Vr, cs, r0, thr,
+        n_used = n_few
+        tail, scale, p1 = _fit(row, base, n_few, i, sa, sb, sing, clock, Tr, Vr, cs, r0, thr,
                                direction, eps, A, B, alpha)
         if not tail <= TAIL_TOL * scale:
-            n_used = NCH
-            tail, scale, p1 = _fit(row, base, NCH, i, sa, sb, sing, clock, Tr, Vr, cs, r0, thr,
-                                   direction, eps, A, B, alpha)
+            n_used = n_many
+            tail, scale, p1 = _fit(row, base, n_many, i, sa, sb, sing, clock, Tr, Vr, cs, r0,
+                                   thr, direction, eps, A, B, alpha)
             if not tail <= TAIL_TOL * scale and sb - sa > max(min_len, 1e-12 * (1.0 + sb)):
                 L = 0.5 * (sb - sa)
                 if sing:

@@ -514,7 +514,9 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
                                          age + cin[q])
                     glb[q] = gp[q]
             while True:
-                qb = -1
+                # int64, not the constant -1: numba would type the calls below once with q the
+                # literal -1 as well, and compile each callee twice (9 CPU s of the cold compile).
+                qb = np.int64(-1)
                 pb = INF
                 for q in range(N):
                     if gp[q] < pb:
