@@ -13,6 +13,9 @@ alternated ``--repeats`` times, each cold run with its own new folder.
                                                      # (and the exact intensity), CPU s
     python benchmarks/cold_start.py --full --src /tmp/old/src --src src
                                    # old and new source trees alternated, cold and warm each
+    python benchmarks/cold_start.py --signatures     # kernels compiled more than once (the
+                                                     # paper preset's three clocks, the
+                                                     # event queue with 8 cases)
 
 ``--profile`` runs the command in this process with an empty cache and numba's event API
 (``numba.core.event``: one ``numba:compile`` event per compiled signature, nested for
@@ -192,6 +195,37 @@ def kernel_compile(intensity: bool = True) -> dict:
     return res
 
 
+def several_signatures() -> dict:
+    """Compile, in this process with an empty cache, short simulations of the paper preset
+    with each clock and of the physical preset with 8 cases (the event queue), and list every
+    refsync function compiled for more than one set of argument types (each set is a
+    compile of its own: a literal constant passed where a variable is passed elsewhere
+    doubles a callee's compile; ``kernels/__init__.py``, "Compilation options")."""
+    import importlib
+    import pkgutil
+    os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp()
+    from numba.core.registry import CPUDispatcher
+    import refsync
+    import refsync.kernels
+    from refsync import simulation
+    from refsync.analysis.sync import spread_start
+    runs = [("paper", None, c) for c in ("distance", "time", "arclength")] + \
+        [("physical", 8, c) for c in ("distance", "time")]
+    for name, cases, clock in runs:
+        plant = refsync.preset(name, cases)
+        simulation.simulate(plant, 50.0, [spread_start(plant)],
+                            noise=refsync.NoiseSpec(0.1, clock=clock), n=2, seed=1, threads=1,
+                            progress=False)
+    out = {}
+    for m in pkgutil.iter_modules(refsync.kernels.__path__):
+        mod = importlib.import_module("refsync.kernels." + m.name)
+        for obj in vars(mod).values():
+            if isinstance(obj, CPUDispatcher) and len(obj.signatures) > 1:
+                key = f"{obj.py_func.__module__}.{obj.py_func.__qualname__}"
+                out[key] = [[str(t) for t in sig] for sig in obj.signatures]
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--full", action="store_true", help="refsync reproduce without --quick")
@@ -200,6 +234,8 @@ def main():
     ap.add_argument("--top", type=int, default=40, help="--profile: functions listed")
     ap.add_argument("--kernel", action="store_true",
                     help="cold compile of the simulation kernel and the exact intensity only")
+    ap.add_argument("--signatures", action="store_true",
+                    help="list the kernels compiled for more than one set of argument types")
     ap.add_argument("--cmd", default=None, help="another command line to time cold and warm")
     ap.add_argument("--src", action="append", default=None, metavar="DIR",
                     help="source trees (PYTHONPATH) to alternate, cold and warm each, e.g. "
@@ -217,6 +253,14 @@ def main():
         return
     if args.kernel:
         print(json.dumps(kernel_compile(), indent=1))
+        return
+    if args.signatures:
+        for name, sigs in several_signatures().items():
+            print(f"{name}: {len(sigs)} signatures")
+            first = sigs[0]
+            for sig in sigs:  # the argument positions where the signatures differ
+                print("   ", {i: t for i, t in enumerate(sig) if any(
+                    len(o) <= i or o[i] != t for o in sigs)} or "(same types)")
         return
     if args.profile:
         res = profile(args.full)

@@ -71,6 +71,16 @@ Compilation options (cold start: ``benchmarks/cold_start.py``, docs/performance.
   ``inline="always"``, which copies, types and lowers the callee's IR anew at every call site
   (10 s more cold compile for the distance kernel, 42 s for the time-clock one, same speed).
 * Helpers that Python never calls (the intensity kernels') also skip the CPython wrapper.
+* One set of argument types per callee: numba compiles a callee once per distinct argument
+  types, and a constant is a type of its own (``Literal[int](0)``), also where a variable
+  starts as a constant and becomes an int64 later (type inference types the calls with
+  both). Such variables start as ``np.int64(...)``, and constants go to callees as
+  variables (``hazard_represent``'s point counts, the heap sizes of ``queue``, the loop's
+  "no case" in ``small_clock``; a rack event's direction as int8, a valve's type). Cold
+  compile, CPU s, one process, alternated: the time-clock kernel 52.2 to 41.5, the event
+  queue (distance clock, physical preset with 8 cases) 21.7 and 22.1 to 18.7 and 19.3; the
+  events bit for bit the same. ``python benchmarks/cold_start.py --signatures`` lists the
+  functions compiled more than once.
 """
 
 import hashlib as _hashlib

@@ -5,6 +5,7 @@ A heap of size ``n`` is a pair of arrays: ``keys[:n]`` (float64, the priorities)
 ``keys[p] <= keys[2p + 2]``. Functions return the new size; the caller keeps it. Equal keys
 come out in no particular order (the kernel sorts simultaneous switchings by case itself).
 """
+import numpy as np
 from numba import njit
 
 
@@ -48,8 +49,8 @@ def heap_pop(keys, items, n):
     key was keys[0] before the call)."""
     item = items[0]
     n -= 1
-    if n > 0:
-        _sift_down(keys, items, n, 0, keys[n], items[n])
+    if n > 0:  # the root as int64: one compile of _sift_down, not one more for the literal 0
+        _sift_down(keys, items, n, np.int64(0), keys[n], items[n])
     return item, n
 
 

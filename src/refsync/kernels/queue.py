@@ -279,8 +279,12 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         w = 1e-3 * (Pg_hi - Pg_lo) + 1e-12
 
     # Closed valves into their heap; open valves counted per group (bounded at the reset).
-    nc = 0
-    no = 0
+    # The heap sizes are int64 from the start, not the constant 0, and the rack's events below
+    # pass its case as int64 and its direction as int8 (a valve's type): numba would compile
+    # each heap function and record_event once more for a literal or another integer type
+    # (kernels/__init__.py, "Compilation options").
+    nc = np.int64(0)
+    no = np.int64(0)
     for q in range(N):
         Lv[q] = _level(q, Vr[q], Tl, Tu, eps, lev[q]) + band[q]
         if timec and eps[q] > 0.0:
@@ -354,7 +358,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             for p in range(nact):
                 Y[act[p]] = 0.0
                 Pcg[act[p]] = Pn
-            no = 0
+            no = np.int64(0)
             for q in range(N):
                 if Vr[q]:
                     tref[q] = t_now
@@ -590,8 +594,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                         for q in range(N):
                             xs[q] = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y,
                                                group, Pcg, a, b, k, g, f)
-                    record_event(r, t_now, counts[r, CNT_J], RACK_CASE,
-                                 1 if rack_dir > 0 else 0, stage, xs, Pn, record_states,
+                    record_event(r, t_now, counts[r, CNT_J], np.int64(RACK_CASE),
+                                 np.int8(1 if rack_dir > 0 else 0), stage, xs, Pn, record_states,
                                  ev_real, ev_int, ev_count)
                 elif fold_events:
                     fold_stage_change(r, t_now, Pn if record_states else t_now, fold)
@@ -628,8 +632,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             timer = 0.0
             counts[r, CNT_J] += 1
             if record_events:
-                record_event(r, t_now, counts[r, CNT_J], RACK_CASE, 1 if rack_dir > 0 else 0,
-                             stage, xs, Pn, record_states, ev_real, ev_int, ev_count)
+                record_event(r, t_now, counts[r, CNT_J], np.int64(RACK_CASE),
+                             np.int8(1 if rack_dir > 0 else 0), stage, xs, Pn, record_states,
+                             ev_real, ev_int, ev_count)
             elif fold_events:
                 fold_stage_change(r, t_now, Pn if record_states else t_now, fold)
         nsw = 0
