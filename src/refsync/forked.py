@@ -8,8 +8,9 @@ object already built (nothing to pickle), and gives nothing back but its files a
 status. The caller always has a way to do the work itself: a child that fails, is stopped or
 never starts costs only its time.
 
-Only where it is safe and can pay (:func:`fork_possible`): Linux (``fork``), no other Python
-thread running in this process (forking a threaded process can deadlock the child: it
+Only where it is safe and can pay (:func:`fork_possible`): Linux (``fork``), not in a forked
+child itself (one level: the two cores are taken), no other Python thread running in this
+process (forking a threaded process can deadlock the child: it
 inherits locks that other threads held), numba's JIT not disabled, and a free core (the
 caller's test). An environment variable per use overrides the core test: ``1`` forks whatever
 the load, ``0`` never.
@@ -23,6 +24,7 @@ import threading
 import time
 
 STOP_GRACE_S = 2.0  # s between SIGTERM and SIGKILL when a child is stopped
+_in_child = False  # set in a forked child: it forks no children of its own
 WAIT_S = 600.0  # s; a child still working then is stopped (the caller does its work itself)
 
 
@@ -55,7 +57,7 @@ def fork_possible(switch_env: str, spare_core=spare_core_now) -> bool:
     """Whether to fork now (see the module docstring): ``os.environ[switch_env]`` ``"0"``
     never, ``"1"`` whatever the load, else where ``spare_core()`` says so."""
     switch = os.environ.get(switch_env, "")
-    return (sys.platform.startswith("linux") and hasattr(os, "fork")
+    return (not _in_child and sys.platform.startswith("linux") and hasattr(os, "fork")
             and threading.active_count() == 1 and switch != "0"
             and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
             and (switch == "1" or spare_core()))
@@ -137,6 +139,8 @@ def fork_call(function, *args, switch_env: str, spare_core=spare_core_now) -> Ch
     pid = os.fork()
     if pid:
         return Child(pid)
+    global _in_child
+    _in_child = True
     code = 1
     try:
         signal.signal(signal.SIGTERM, _terminated)

@@ -12,6 +12,7 @@ import pandas as pd
 from . import __version__
 from . import validation as v
 from .errors import SimulationError, ZenoError
+from .kernels import ahead as KA
 from .kernels import ensemble as K
 from .kernels import layout as LY
 from .kernels import queue as Q
@@ -42,6 +43,9 @@ BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~
 # them). Both remedies (dither, lockout) run on the dense and event-queue kernels.
 KERNEL = "auto"
 SMALL_MAX_CASES = 6
+# s; how long a first run waits, once its kernel is compiled, for the child compiling the
+# kernel's callees ahead (kernels/ahead.py) before stopping it: the kernel no longer needs them.
+AHEAD_WAIT_S = 2.0
 
 
 LAST_KERNEL_STATS: dict = {}  # which kernel the last simulate() ran, and its counters
@@ -283,148 +287,159 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     times = np.array([t0, t_end, dt, sdt], dtype=np.float64)
     if control[LY.CTRL_REMEDY] == LY.REM_DITHER:  # the only remedy drawing at the start
         K.init_remedy(control, noise_state, rng)  # (compiled only then: 0.5 s cold)
-    K.init_levels(method, clock, cases, x, valve, noise_state, rng)
     use_small = _use_small_kernel(method, clock, eps, N, has_rack, remedy)
     small_clock = use_small and _use_small_clock_kernel(clock, eps)
-    use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy)
-    # The queue and small-N kernels fold the events themselves: no event buffers
-    # (record_states then says whether P or the event time is folded).
-    fused = summaries is not None and use_queue and FUSED_SUMMARIES
-    if fused:
-        record_events = False
-    options = np.zeros(LY.OPT_COLS, dtype=np.int64)
-    options[[LY.OPT_METHOD, LY.OPT_CLOCK, LY.OPT_RECORD_EVENTS, LY.OPT_RECORD_STATES,
-             LY.OPT_FOLD]] = method, clock, int(record_events), int(record_states), int(fused)
-    if use_queue:
-        k_group, k_values = Q.k_groups(cases[:, LY.CASE_K])
-    qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
+    # A first run (the kernel not in numba's cache yet): a forked child compiles the kernel's
+    # costliest non-inlined callees meanwhile (kernels/ahead.py); it is waited for after the
+    # first kernel call, and stopped if this call fails before.
+    ahead = KA.start("small_clock", SCK.run_one_small_clock) if small_clock else \
+        KA.start("small", SK.run_one_small) if use_small else KA.forked.Child(None)
+    with ahead:
+        K.init_levels(method, clock, cases, x, valve, noise_state, rng)
+        use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy)
+        # The queue and small-N kernels fold the events themselves: no event buffers
+        # (record_states then says whether P or the event time is folded).
+        fused = summaries is not None and use_queue and FUSED_SUMMARIES
+        if fused:
+            record_events = False
+        options = np.zeros(LY.OPT_COLS, dtype=np.int64)
+        options[[LY.OPT_METHOD, LY.OPT_CLOCK, LY.OPT_RECORD_EVENTS, LY.OPT_RECORD_STATES,
+                 LY.OPT_FOLD]] = method, clock, int(record_events), int(record_states), int(fused)
+        if use_queue:
+            k_group, k_values = Q.k_groups(cases[:, LY.CASE_K])
+        qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
 
-    # At least N + 2 slots, so that a simultaneous switching of every case (and a stage
-    # change) fits in one call.
-    per_event = 3 + (N + 1 if record_states else 0)
-    ev_cap = min(EVENTS_PER_CALL, max(64, BUFFER_VALUES // (n * per_event)))
-    ev_cap = max(ev_cap, N + 2) if record_events else 0
-    nx = N + 1 if record_states else 0
-    ev_real = np.zeros((n, ev_cap, 1 + nx))
-    ev_int = np.zeros((n, ev_cap, LY.EVI_COLS), dtype=np.int64)
-    ev_count = np.zeros(n, dtype=np.int64)
-    n_samples = int(math.floor((t_end - t0) / sdt)) + 1 if sdt > 0 else 0
-    s_cap = min(SAMPLES_PER_CALL, max(64, BUFFER_VALUES // (n * (2 * N + 1))), n_samples) \
-        if sdt > 0 else 0
-    sm_x = np.zeros((n, s_cap, N + 1))
-    sm_v = np.zeros((n, s_cap, N), dtype=np.int8)
-    sm_count = np.zeros(n, dtype=np.int64)
-    samples_x = np.zeros((n, n_samples, N + 1)) if sdt > 0 else None
-    samples_v = np.zeros((n, n_samples, N), dtype=np.int8) if sdt > 0 else None
-    sample_written = np.zeros(n, dtype=np.int64)
-    stream = None
-    if summaries is not None:
-        from . import summaries as SM
-        # Buffers folded after each call: an episode (and a run) needs two events at least.
-        run_cap = max(N + 2, min(SM.RUNS_PER_CALL, BUFFER_VALUES // (n * 3))) if fused \
-            else ev_cap // 2 + 1
-        stream = SM.StreamingSummaries(summaries, n, N, init_x, init_v, t0, t_end, run_cap,
-                                       record_states)
-        fold = stream.fold
-    elif use_queue:
-        from .summaries import empty_fold
-        fold = empty_fold(N)
+        # At least N + 2 slots, so that a simultaneous switching of every case (and a stage
+        # change) fits in one call.
+        per_event = 3 + (N + 1 if record_states else 0)
+        ev_cap = min(EVENTS_PER_CALL, max(64, BUFFER_VALUES // (n * per_event)))
+        ev_cap = max(ev_cap, N + 2) if record_events else 0
+        nx = N + 1 if record_states else 0
+        ev_real = np.zeros((n, ev_cap, 1 + nx))
+        ev_int = np.zeros((n, ev_cap, LY.EVI_COLS), dtype=np.int64)
+        ev_count = np.zeros(n, dtype=np.int64)
+        n_samples = int(math.floor((t_end - t0) / sdt)) + 1 if sdt > 0 else 0
+        s_cap = min(SAMPLES_PER_CALL, max(64, BUFFER_VALUES // (n * (2 * N + 1))), n_samples) \
+            if sdt > 0 else 0
+        sm_x = np.zeros((n, s_cap, N + 1))
+        sm_v = np.zeros((n, s_cap, N), dtype=np.int8)
+        sm_count = np.zeros(n, dtype=np.int64)
+        samples_x = np.zeros((n, n_samples, N + 1)) if sdt > 0 else None
+        samples_v = np.zeros((n, n_samples, N), dtype=np.int8) if sdt > 0 else None
+        sample_written = np.zeros(n, dtype=np.int64)
+        stream = None
+        if summaries is not None:
+            from . import summaries as SM
+            # Buffers folded after each call: an episode (and a run) needs two events at least.
+            run_cap = max(N + 2, min(SM.RUNS_PER_CALL, BUFFER_VALUES // (n * 3))) if fused \
+                else ev_cap // 2 + 1
+            stream = SM.StreamingSummaries(summaries, n, N, init_x, init_v, t0, t_end, run_cap,
+                                           record_states)
+            fold = stream.fold
+        elif use_queue:
+            from .summaries import empty_fold
+            fold = empty_fold(N)
 
-    chunks = []
-    if progress is None:
-        progress = sys.stderr.isatty()
-    n_chunks = 100 if progress else 1
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=n_chunks, desc="simulate", unit="chunk", leave=False, file=sys.stderr)
-    kernel_seconds = 0.0
-    status = counts[:, LY.CNT_STATUS]
-    t = clock_state[:, LY.CLK_T]
-    for c in range(1, n_chunks + 1):
-        t_stop = t_end if c == n_chunks else t0 + (t_end - t0) * c / n_chunks
-        while True:
-            started = time.perf_counter()
-            if use_small:
-                run_small = SCK.run_ensemble_small_clock if small_clock else SK.run_ensemble_small
-                run_small(t_stop, times, options, cases, stage_table, control, x, valve,
-                          clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count, sm_x,
-                          sm_v, sm_count, fold)
-            elif use_queue:
-                Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
-                                     k_group, k_values, x, valve, clock_state, counts,
-                                     noise_state, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                                     sm_count, qstats, fold)
-            else:
-                K.run_ensemble(t_stop, times, options, cases, stage_table, control, x, valve,
-                               clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count,
-                               sm_x, sm_v, sm_count)
-            kernel_seconds += time.perf_counter() - started
-            if fused:
-                stream.flush_runs()
-            elif stream is not None:
-                stream.consume(ev_real, ev_int, ev_count)
-                ev_count[:] = 0
-            elif record_events and ev_count.any():
-                rows = np.nonzero(ev_count)[0]
-                for r in rows:
-                    cnt = ev_count[r]
-                    chunks.append((r, ev_real[r, :cnt, LY.EV_T].copy(), ev_int[r, :cnt].copy(),
-                                   ev_real[r, :cnt, 1:].copy() if record_states else None))
-                ev_count[:] = 0
-            if sdt > 0 and sm_count.any():
-                for r in np.nonzero(sm_count)[0]:
-                    cnt = sm_count[r]
-                    w = sample_written[r]
-                    samples_x[r, w:w + cnt] = sm_x[r, :cnt]
-                    samples_v[r, w:w + cnt] = sm_v[r, :cnt]
-                    sample_written[r] += cnt
-                sm_count[:] = 0
-            if (status == K.ZENO).any():
-                r = int(np.nonzero(status == K.ZENO)[0][0])
-                raise ZenoError(f"trajectory {r}: infinitely many switchings at t = {t[r]:.9g} s "
-                                "(a Zeno execution); allowed: bands of positive width and "
-                                "eps below half the band")
-            if not (status == K.BUFFER_FULL).any():
-                break
+        chunks = []
+        if progress is None:
+            progress = sys.stderr.isatty()
+        n_chunks = 100 if progress else 1
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n_chunks, desc="simulate", unit="chunk", leave=False, file=sys.stderr)
+        kernel_seconds = 0.0
+        status = counts[:, LY.CNT_STATUS]
+        t = clock_state[:, LY.CLK_T]
+        for c in range(1, n_chunks + 1):
+            t_stop = t_end if c == n_chunks else t0 + (t_end - t0) * c / n_chunks
+            while True:
+                started = time.perf_counter()
+                if use_small:
+                    run_small = SCK.run_ensemble_small_clock if small_clock else \
+                        SK.run_ensemble_small
+                    run_small(t_stop, times, options, cases, stage_table, control, x, valve,
+                              clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count,
+                              sm_x, sm_v, sm_count, fold)
+                    if ahead.active:  # the kernel is compiled, its callees with it
+                        ahead.wait(timeout=AHEAD_WAIT_S)
+                elif use_queue:
+                    Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
+                                         k_group, k_values, x, valve, clock_state, counts,
+                                         noise_state, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                                         sm_count, qstats, fold)
+                else:
+                    K.run_ensemble(t_stop, times, options, cases, stage_table, control, x, valve,
+                                   clock_state, counts, noise_state, rng, ev_real, ev_int, ev_count,
+                                   sm_x, sm_v, sm_count)
+                kernel_seconds += time.perf_counter() - started
+                if fused:
+                    stream.flush_runs()
+                elif stream is not None:
+                    stream.consume(ev_real, ev_int, ev_count)
+                    ev_count[:] = 0
+                elif record_events and ev_count.any():
+                    rows = np.nonzero(ev_count)[0]
+                    for r in rows:
+                        cnt = ev_count[r]
+                        chunks.append((r, ev_real[r, :cnt, LY.EV_T].copy(), ev_int[r, :cnt].copy(),
+                                       ev_real[r, :cnt, 1:].copy() if record_states else None))
+                    ev_count[:] = 0
+                if sdt > 0 and sm_count.any():
+                    for r in np.nonzero(sm_count)[0]:
+                        cnt = sm_count[r]
+                        w = sample_written[r]
+                        samples_x[r, w:w + cnt] = sm_x[r, :cnt]
+                        samples_v[r, w:w + cnt] = sm_v[r, :cnt]
+                        sample_written[r] += cnt
+                    sm_count[:] = 0
+                if (status == K.ZENO).any():
+                    r = int(np.nonzero(status == K.ZENO)[0][0])
+                    raise ZenoError(f"trajectory {r}: infinitely many switchings at t = "
+                                    f"{t[r]:.9g} s (a Zeno execution); allowed: bands of "
+                                    "positive width and "
+                                    "eps below half the band")
+                if not (status == K.BUFFER_FULL).any():
+                    break
+            if bar is not None:
+                bar.update(1)
         if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
-    if not (t >= t_end).all():
-        raise SimulationError("the kernel stopped before t_end; this is a bug")
-    _record_kernel_stats(use_queue, qstats, use_small, small_clock)
+            bar.close()
+        if not (t >= t_end).all():
+            raise SimulationError("the kernel stopped before t_end; this is a bug")
+        _record_kernel_stats(use_queue, qstats, use_small, small_clock)
 
-    events = _events_frame(chunks, N, record_states, has_rack)
-    if narrow:
-        events = EV.add_switching_state(events, plant, init_x, init_v, t0,
-                                        start_stages if has_rack else None)
-    samples = None
-    if sdt > 0:
-        samples = _samples_dataset(samples_x, samples_v, t0, sdt, n_samples)
-    provenance = {
-        "package": "refsync", "version": __version__, "preset": plant.name,
-        "plant": plant.to_dict(), "n_cases": N, "epsilon": _eps_repr(eps), "clock": noise.clock,
-        "method": noise.method, "dt": noise.dt, "seed": seed, "seed_offset": seed_offset,
-        "n": n, "t0": t0, "t_end": t_end, "sample_dt": sample_dt, "layout": layout,
-        "init": x0.tolist() if x0.shape[0] == 1 else "per trajectory",
-        "init_valves": d0.tolist() if d0.shape[0] == 1 else "per trajectory",
-    }
-    if has_rack:
-        provenance["compressor"] = plant.compressor.to_dict()
-        provenance["init_stages"] = (int(start_stages[0]) if (start_stages == start_stages[0]).all()
-                                     else "per trajectory")
-    if remedy is not None:
-        provenance["remedy"] = remedy.to_dict()
-    if samples is not None:
-        samples.attrs.update({k: json_attr(v_) for k, v_ in provenance.items()})
-    return SimulationResult(events=events, samples=samples, init=init_x, init_valves=init_v,
-                            final=x.copy(), final_valves=valve.copy(),
-                            n_jumps=counts[:, LY.CNT_J].copy(), provenance=provenance,
-                            kernel_seconds=kernel_seconds,
-                            final_stages=counts[:, LY.CNT_STAGES].copy() if has_rack else None,
-                            init_stages=start_stages.copy() if has_rack else None,
-                            summaries=stream.finish() if stream is not None else None)
+        events = _events_frame(chunks, N, record_states, has_rack)
+        if narrow:
+            events = EV.add_switching_state(events, plant, init_x, init_v, t0,
+                                            start_stages if has_rack else None)
+        samples = None
+        if sdt > 0:
+            samples = _samples_dataset(samples_x, samples_v, t0, sdt, n_samples)
+        provenance = {
+            "package": "refsync", "version": __version__, "preset": plant.name,
+            "plant": plant.to_dict(), "n_cases": N, "epsilon": _eps_repr(eps), "clock": noise.clock,
+            "method": noise.method, "dt": noise.dt, "seed": seed, "seed_offset": seed_offset,
+            "n": n, "t0": t0, "t_end": t_end, "sample_dt": sample_dt, "layout": layout,
+            "init": x0.tolist() if x0.shape[0] == 1 else "per trajectory",
+            "init_valves": d0.tolist() if d0.shape[0] == 1 else "per trajectory",
+        }
+        if has_rack:
+            provenance["compressor"] = plant.compressor.to_dict()
+            provenance["init_stages"] = (int(start_stages[0])
+                                         if (start_stages == start_stages[0]).all()
+                                         else "per trajectory")
+        if remedy is not None:
+            provenance["remedy"] = remedy.to_dict()
+        if samples is not None:
+            samples.attrs.update({k: json_attr(v_) for k, v_ in provenance.items()})
+        return SimulationResult(events=events, samples=samples, init=init_x, init_valves=init_v,
+                                final=x.copy(), final_valves=valve.copy(),
+                                n_jumps=counts[:, LY.CNT_J].copy(), provenance=provenance,
+                                kernel_seconds=kernel_seconds,
+                                final_stages=counts[:, LY.CNT_STAGES].copy() if has_rack else None,
+                                init_stages=start_stages.copy() if has_rack else None,
+                                summaries=stream.finish() if stream is not None else None)
 
 
 def json_attr(x):

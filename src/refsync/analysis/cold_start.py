@@ -37,19 +37,11 @@ import os
 import numpy as np
 
 from .. import forked
+from ..kernels.ahead import cached
 
 WAIT_S = forked.WAIT_S  # s; a child still compiling then is stopped (this process compiles)
 ENV_SWITCH = "REFSYNC_COLD_OVERLAP"
 ColdStart = forked.Child  # a forked compiler (or none: ``pid`` None)
-
-
-def cached(dispatcher) -> bool:
-    """Whether numba's cache holds a compiled version of ``dispatcher`` (a ``@njit(cache=True)``
-    function) for its current source. False where it cannot tell."""
-    try:
-        return bool(dispatcher._cache._cache_file._load_index())
-    except Exception:  # numba internals: any surprise means "compile as usual"
-        return False
 
 
 def _idle_core() -> bool:
@@ -161,12 +153,10 @@ def compile_crossing_fallback() -> None:
     calls it but does not inline it; numba loads a callee that another process has cached
     while it types the caller, so compiled here it leaves the child's compile (measured: 2.6
     CPU s here, the child's 13.3 s down to 9.9 s). ``tests/test_cold_start.py`` checks that
-    the child then does not compile it again."""
-    from numba import float64
-
-    from ..kernels import flows
-    if not cached(flows.open_cross):
-        flows.open_cross.compile((float64,) * 10)
+    the child then does not compile it again. The same as a first ``simulate`` compiles ahead
+    (:mod:`refsync.kernels.ahead`)."""
+    from ..kernels import ahead
+    ahead.compile_callees("small")
 
 
 def synthetic_run(plant):

@@ -23,6 +23,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 _pool: ThreadPoolExecutor | None = None
 _pool_workers = 0
 _pool_lock = threading.Lock()
+POOL_PREFIX = "refsync-kernel"  # the kept threads' names
 
 
 def kernel_threads() -> int:
@@ -39,21 +40,26 @@ def _executor(workers: int) -> ThreadPoolExecutor:
         if _pool is None or _pool_workers < workers:
             if _pool is not None:
                 _pool.shutdown(wait=False)
-            _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="refsync-kernel")
+            _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix=POOL_PREFIX)
             _pool_workers = workers
         return _pool
 
 
-def release_pool() -> None:
-    """Stop the kept threads (they are idle between calls; the next call starts new ones), so
+def release_pool() -> bool:
+    """Stop the kept threads where no other thread could be using them (every thread but
+    the caller is one of them: idle, since only callers outside the pool submit work), so
     that this process has no other Python thread, e.g. before it forks
-    (:mod:`refsync.forked`)."""
+    (:mod:`refsync.forked`); the next call starts new ones. True if this process now runs
+    no other thread."""
     global _pool, _pool_workers
     with _pool_lock:
-        if _pool is not None:
+        others = [t for t in threading.enumerate() if t is not threading.current_thread()]
+        if _pool is not None and all(t.name.startswith(POOL_PREFIX) for t in others):
             _pool.shutdown(wait=True)
             _pool = None
             _pool_workers = 0
+            others = []
+        return not others
 
 
 def for_each_trajectory(run_one, rows, threads: int | None = None) -> None:

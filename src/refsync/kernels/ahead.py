@@ -1,0 +1,82 @@
+"""Callees of the small-N kernels compiled ahead, in a forked child, while the first call of a
+kernel compiles it (issue 12, item 3: a quick first run).
+
+Why: numba compiles a kernel and its callees in the calling process, one after the other, and
+holds the GIL meanwhile; on a machine with two cores one of them idles. A callee that the
+kernel calls (not inlines) and that numba caches (``cache=True``) can be compiled by another
+process: numba loads a callee another process has cached while it types the caller. Only
+such callees qualify: a callee loaded from the cache is machine code, which the caller calls
+but cannot inline, so the ``forceinline`` helpers stay with the kernel. Each kernel's list is
+ordered by when the kernel's own compile reaches them, so the child has them in the cache in
+time (measured with numba's compile events, one process: the time-clock kernel reaches its
+Chebyshev fallback about 12 s into its own compile, the distance kernel the open-valve
+crossing's fallback about 5 s in, which takes 3 to 4 s to compile). Where the child is late, the kernel's compile compiles the callee itself, as before:
+the same cache entries, only the time is lost.
+
+:func:`start` forks the child (:mod:`refsync.forked`: Linux, no other thread, a core free at
+that instant; ``REFSYNC_COMPILE_AHEAD=0`` never, ``1`` whatever the load) unless the kernel
+is cached already; ``tests/test_compile_ahead.py`` checks that the kernel's compile then loads
+each callee instead of compiling it.
+"""
+from __future__ import annotations
+
+from .. import forked
+
+FORK_SWITCH = "REFSYNC_COMPILE_AHEAD"
+
+
+def _callees(kernel: str):
+    """(dispatcher, signature) pairs to compile ahead for ``kernel`` ("small" or
+    "small_clock"), in order."""
+    from numba import float64, int8, int64, types
+
+    from . import flows
+    if kernel == "small":
+        # The open-valve crossing's fallback, where the frozen-pressure bracket has no finite
+        # end (kernels/small.py's halley_lazy).
+        return [(flows.open_cross, (float64,) * 10)]
+    if kernel == "small_clock":
+        from . import hazard
+        vec = types.Array(float64, 1, "C")
+        valves = types.Array(int8, 1, "C")
+        table = types.Array(float64, 2, "C")
+        # The Chebyshev fallback's two costliest parts (kernels/small_clock.py's
+        # _fallback_candidate calls window_entry, window_end and hazard_represent), in the
+        # reverse of the order the kernel's compile reaches them: it reaches the fallback
+        # about 12 s in, and hazard_represent takes the child about 8 s, window_end 2 s
+        # (window_entry, 3 s with the crossing under it, would come too late).
+        return [(hazard.hazard_represent,  # row, i, clock, Tr, Vr, cs, r0, thr, direction,
+                 (vec, int64, int64, vec, valves, table, vec)  # eps, A, B, alpha, s_in, s_out,
+                 + (float64,) * 8 + (types.boolean, float64, float64)),  # forced, need, cap
+                (hazard.window_end,  # i, s_in, Tr, Vr, cs, thr, direction, eps, A, B, alpha
+                 (int64, float64, vec, valves, table) + (float64,) * 6)]
+    raise ValueError(f"no callees to compile ahead for kernel {kernel!r}")
+
+
+def cached(dispatcher) -> bool:
+    """Whether numba's cache holds a compiled version of ``dispatcher`` for its current
+    source (False where it cannot tell)."""
+    try:
+        return bool(dispatcher._cache._cache_file._load_index())
+    except Exception:  # numba internals: any surprise means "not cached"
+        return False
+
+
+def compile_callees(kernel: str) -> None:
+    """Compile ``kernel``'s callees (:func:`_callees`) with their signatures, each unless it
+    is cached."""
+    for dispatcher, signature in _callees(kernel):
+        if not cached(dispatcher):
+            dispatcher.compile(signature)
+
+
+def start(kernel: str, dispatcher) -> forked.Child:
+    """Fork a child compiling ``kernel``'s callees ahead, unless ``dispatcher`` (the kernel
+    itself) is cached or forking is not possible; returns at once (``Child(None)`` where no
+    child was started). Wait for it (:meth:`refsync.forked.Child.wait`) once the kernel has
+    been called."""
+    if cached(dispatcher):
+        return forked.Child(None)
+    from .threads import release_pool
+    release_pool()  # idle kernel threads of an earlier call would forbid the fork
+    return forked.fork_call(compile_callees, kernel, switch_env=FORK_SWITCH)
