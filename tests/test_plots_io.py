@@ -160,3 +160,19 @@ def test_no_fork_when_switched_off_threaded_or_without_a_spare_core(monkeypatch)
     child.wait()
     child.stop()
     assert not child.active and not child.succeeded
+
+
+def test_a_wrong_switch_is_a_one_line_usage_error(tmp_path):
+    env = dict(os.environ, REFSYNC_PLOT_FORK="yes", PYTHONPATH=os.path.abspath(SRC))
+    p = subprocess.run([sys.executable, "-m", "refsync.cli.main", "orbit", "--preset", "paper"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "REFSYNC_PLOT_FORK" in lines[0] and "'yes'" in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+    os.environ["REFSYNC_TEST_FORK"] = "2"
+    try:
+        with pytest.raises(ValueError, match="REFSYNC_TEST_FORK"):
+            forked.fork_possible("REFSYNC_TEST_FORK")
+    finally:
+        del os.environ["REFSYNC_TEST_FORK"]

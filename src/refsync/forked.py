@@ -53,10 +53,34 @@ def spare_core_now() -> bool:
     return running < n
 
 
+# Every switch of a forked side job (read by :func:`check_switches` at the command's start).
+SWITCHES = ("REFSYNC_COLD_OVERLAP", "REFSYNC_PLOT_FORK", "REFSYNC_COMPILE_AHEAD")
+
+
+def switch_value(switch_env: str) -> str:
+    """``os.environ[switch_env]``: ``""`` (unset: where a core is free), ``"0"`` or ``"1"``;
+    anything else is an InputError naming the variable."""
+    switch = os.environ.get(switch_env, "").strip()
+    if switch not in ("", "0", "1"):
+        from . import validation
+        validation.fail(f"environment variable {switch_env}", switch,
+                        "0 (never fork), 1 (fork whatever the load) or unset (fork where a "
+                        "core is free)")
+    return switch
+
+
+def check_switches() -> None:
+    """Check every switch in :data:`SWITCHES` (the ``refsync`` command does, before any
+    work, so that a wrong value fails at once rather than after the computation)."""
+    for name in SWITCHES:
+        switch_value(name)
+
+
 def fork_possible(switch_env: str, spare_core=spare_core_now) -> bool:
     """Whether to fork now (see the module docstring): ``os.environ[switch_env]`` ``"0"``
-    never, ``"1"`` whatever the load, else where ``spare_core()`` says so."""
-    switch = os.environ.get(switch_env, "")
+    never, ``"1"`` whatever the load, unset where ``spare_core()`` says so (another value:
+    InputError)."""
+    switch = switch_value(switch_env)
     return (not _in_child and sys.platform.startswith("linux") and hasattr(os, "fork")
             and threading.active_count() == 1 and switch != "0"
             and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")

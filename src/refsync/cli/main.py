@@ -95,6 +95,8 @@ def main(argv=None) -> int:
         # make_context + invoke rather than cli.main, which turns KeyboardInterrupt into a
         # bare Abort (losing the message of an interrupted sweep) and prints a blank line.
         with cli.make_context("refsync", argv) as ctx:
+            from ..forked import check_switches
+            check_switches()  # REFSYNC_PLOT_FORK=yes fails now, not after the computation
             cli.invoke(ctx)
     except click.exceptions.Abort:
         _aborted("aborted")
