@@ -76,3 +76,30 @@ def test_a_first_simulate_forks_the_child_and_reaps_it(tmp_path):
         print("ok")
     """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "REFSYNC_COMPILE_AHEAD": "1"})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
+
+
+def test_the_small_kernel_loads_every_callee_compiled_ahead(tmp_path):
+    # The distance clock's list (open_cross, halley_bracketed, the samples, the event record,
+    # the noise draw): written by hand, so a signature that drifts from the kernel's call would
+    # compile that callee twice; a sampled, recorded run calls them all.
+    p = run_python("""
+        import refsync
+        from refsync import simulation
+        from refsync.analysis.sync import spread_start
+        from refsync.kernels import ahead
+
+        ahead.compile_callees("small")
+        listed = [d for d, _ in ahead._callees("small")]
+        assert all(d.signatures for d in listed)
+        plant = refsync.preset("paper")
+        with compiles() as names:
+            simulation.simulate(plant, 300.0, [spread_start(plant)],
+                                noise=refsync.NoiseSpec(0.1), n=2, seed=1, threads=1,
+                                sample_dt=0.5, progress=False)
+        assert "run_one_small" in names, names
+        again = [d.py_func.__name__ for d in listed if d.py_func.__qualname__ in names]
+        assert not again, again
+        assert all(len(d.signatures) == 1 for d in listed), [d.signatures for d in listed]
+        print("ok")
+    """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "REFSYNC_COMPILE_AHEAD": "0"})
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr

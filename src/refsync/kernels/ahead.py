@@ -32,9 +32,33 @@ def _callees(kernel: str):
 
     from . import flows
     if kernel == "small":
-        # The open-valve crossing's fallback, where the frozen-pressure bracket has no finite
-        # end (kernels/small.py's halley_lazy).
-        return [(flows.open_cross, (float64,) * 10)]
+        from . import ensemble, small
+        vec = types.Array(float64, 1, "C")
+        ints = types.Array(int64, 1, "C")
+        table = types.Array(float64, 2, "C")
+        # In the order the kernel's compile reaches them (init_levels first, then
+        # run_one_small; measured with numba's compile events, one process: the crossing's
+        # fallbacks about 2 s in, the samples and the event record about 3 s in):
+        return [
+            # halley_lazy's fallbacks: the general open-valve crossing, where the
+            # frozen-pressure bracket has no finite end, and the bracketed Halley iteration.
+            (flows.open_cross, (float64,) * 10),
+            (small.halley_bracketed, (float64,) * 14 + (types.boolean,)),
+            (ensemble.step_within_sample_room,  # r, t_now, step, t0, sample_dt, counts, sm_x,
+             (int64,) + (float64,) * 4 + (types.Array(int64, 2, "C"),  # sm_count
+                                          types.Array(float64, 3, "C"), ints)),
+            (small.record_samples,  # r, t_now, step, inclusive, tc, Pinf, dP, alpha, times,
+             (int64, float64, float64, types.boolean) + (float64,) * 4 + (vec,)  # cs, work,
+             + (table, table, types.Array(int8, 2, "C"), types.Array(int8, 1, "C"),  # flags,
+                types.Array(int64, 2, "C"), types.Array(float64, 3, "C"),  # Vr, counts, sm_x,
+                types.Array(int8, 3, "C"), ints)),  # sm_v, sm_count
+            (ensemble._new_level,  # the distance clock's exact draw (literal clock and method)
+             (types.literal(ensemble.CLOCK_DISTANCE), types.literal(ensemble.METHOD_EXACT),
+              float64, types.Array(types.uint64, 1, "C"))),
+            (ensemble.record_event,  # r, t_ev, j_ev, q, valve_q, stages (literal 0), X, P_ev,
+             (int64, float64, int64, int64, int64, types.literal(0), vec, float64,
+              types.boolean, types.Array(float64, 3, "C"), types.Array(int64, 3, "C"), ints)),
+        ]
     if kernel == "small_clock":
         from . import hazard
         vec = types.Array(float64, 1, "C")

@@ -30,6 +30,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .callee import callee
+
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_OPEN_LAST, CLK_OPEN_OTHER, CLK_T, CLK_TIMER, CNT_J,
                      CNT_KSAMPLE, CNT_OPEN_CASE, CNT_STAGES, CNT_STATUS, CTRL_MIN_STEP,
@@ -55,7 +57,7 @@ LOCK_RTOL = 1e-15  # lockout: a valve is free within this (relative to |t|, >= T
                    # its free time (the free time is computed as t_now + (free - t_now))
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def lock_free_time(q, clock_row, count_row, level):
     """Lockout: the time (s) from which case q may open: ``level`` seconds after the last
     opening of any other case (-inf before any)."""
@@ -63,12 +65,12 @@ def lock_free_time(q, clock_row, count_row, level):
     return last + level
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def lock_is_free(t, free):
     return t >= free - max(TIE_ATOL, LOCK_RTOL * abs(t))
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def lock_record_opening(q, t, clock_row, count_row):
     """Lockout: case q opened at t (keeps the last opening and the last one by another case)."""
     if count_row[CNT_OPEN_CASE] != q:
@@ -77,7 +79,7 @@ def lock_record_opening(q, t, clock_row, count_row):
     clock_row[CLK_OPEN_LAST] = t
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _new_level(clock, method, eps, rng):
     """Draw the noise of a newly active facet: U for the exact distance clock, else E.
 
@@ -91,20 +93,20 @@ def _new_level(clock, method, eps, rng):
     return exponential(rng)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _case_temp(cs, q, T0, valve, A, B, alpha, s):
     """Temperature of case q (coefficients in row q of ``cs``) s seconds into the mode."""
     return m_temp(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
                   cs[q, CASE_F], A, B, alpha, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _case_cross(cs, q, T0, valve, A, B, alpha, L, direction, s_lo):
     return m_cross(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
                    cs[q, CASE_F], A, B, alpha, L, direction, s_lo)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def record_event(r, t_ev, j_ev, q, valve_q, stages, X, P_ev, record_states, ev_real, ev_int,
                  ev_count):
     """Append one event (time, jump, 0-based case or -1 for a stage change, new valve or
@@ -124,7 +126,7 @@ def record_event(r, t_ev, j_ev, q, valve_q, stages, X, P_ev, record_states, ev_r
     ev_count[r] = c + 1
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, A, B, alpha, cs, t0, sample_dt,
                     counts, sm_x, sm_v, sm_count):
     """Write the samples with t_from <= t0 + k dt < t_to (<= t_to if inclusive). Returns False
@@ -149,7 +151,7 @@ def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, A, B, alpha, cs, t0, sam
         counts[r, CNT_KSAMPLE] += 1
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def samples_before(r, t_to, t0, sample_dt, counts):
     """Number of sample times before t_to still to be written."""
     if sample_dt <= 0.0:
@@ -158,7 +160,7 @@ def samples_before(r, t_to, t0, sample_dt, counts):
     return max(0, n_end - counts[r, CNT_KSAMPLE])
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x, sm_count):
     """The step (s) from t_now, cut short (and the trajectory marked BUFFER_FULL) where the
     samples it spans do not fit in the sample buffer; and whether it was cut (then the step

@@ -24,10 +24,12 @@ import math
 
 from numba import njit
 
+from .callee import callee
+
 INF = math.inf
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def phi(r, s):
     """(1 - exp(-r s)) / r, equal to s at r = 0."""
     x = r * s
@@ -36,7 +38,7 @@ def phi(r, s):
     return -math.expm1(-x) / r
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def psi(k, alpha, s):
     """int_0^s exp(-k (s - r)) exp(-alpha r) dr = (exp(-alpha s) - exp(-k s)) / (k - alpha)."""
     if k >= alpha:
@@ -44,29 +46,29 @@ def psi(k, alpha, s):
     return math.exp(-k * s) * phi(alpha - k, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def pressure(Pinf, dP, alpha, s):
     return Pinf + dP * math.exp(-alpha * s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def temp_closed(T0, a, b, s):
     return T0 * math.exp(-a * s) + b * phi(a, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def temp_open(T0, k, g, f, Pinf, dP, alpha, s):
     return T0 * math.exp(-k * s) + (g * Pinf + f) * phi(k, s) + g * dP * psi(k, alpha, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def temp(T0, valve, a, b, k, g, f, Pinf, dP, alpha, s):
     if valve:
         return temp_open(T0, k, g, f, Pinf, dP, alpha, s)
     return temp_closed(T0, a, b, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def rate(T, valve, a, b, k, g, f, P):
     """dT/dt in degrees C per second at temperature T and pressure P."""
     if valve:
@@ -74,7 +76,7 @@ def rate(T, valve, a, b, k, g, f, P):
     return -a * T + b
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def closed_cross_up(T0, a, b, L):
     """First s >= 0 with T(s) >= L for the closed flow (monotone towards b/a); inf if never."""
     if T0 >= L:
@@ -85,7 +87,7 @@ def closed_cross_up(T0, a, b, L):
     return math.log1p((L - T0) / (Ts - L)) / a
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def open_critical(T0, k, g, f, Pinf, dP, alpha):
     """The critical point s* > 0 of the open-valve temperature, or -1 if it has none."""
     c = g * alpha * dP
@@ -104,7 +106,7 @@ def open_critical(T0, k, g, f, Pinf, dP, alpha):
     return -math.log1p(-x) / beta
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _refine(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi):
     """Root of direction*(T(s) - L) on [lo, hi], where it rises monotonically from < 0 to >= 0.
 
@@ -137,7 +139,7 @@ def _refine(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi):
     return hi
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def open_state(T0, k, g, f, Pinf, dP, alpha, s):
     """(T(s), P(s)) of the open-valve flow with two transcendental calls.
 
@@ -174,7 +176,7 @@ def open_state(T0, k, g, f, Pinf, dP, alpha, s):
     return T, Pinf + dP * (1.0 + ea)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def frozen_cross(T0, k, forcing, L, direction):
     """First s >= 0 with direction*(T(s) - L) >= 0 for dT/ds = -k T + forcing (constant
     forcing, degrees C / s); inf if never. ``T(s) = T0 + (forcing - k T0) phi(k, s)``."""
@@ -197,7 +199,7 @@ def frozen_cross(T0, k, forcing, L, direction):
 # not set it, so the small-N kernel's inlined helpers would inline this general (and rarely
 # taken) search and its callees too, or not, depending on which process compiled it first
 # (analysis/cold_start.py compiles it apart).
-@njit(cache=True, no_cfunc_wrapper=True, forceinline=False)
+@callee(cache=True, forceinline=False)
 def open_cross(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
     """First s >= s_lo with direction*(T(s) - L) >= 0 for the open-valve flow; inf if never.
 
@@ -223,7 +225,7 @@ def open_cross(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
     return s
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def open_cross_guess(Ts, k, g, f, Pinf, dP_lo, alpha, L, direction, guess):
     """:func:`open_cross` from s = 0, started from ``guess`` (s) where it lies inside the
     frozen-pressure bracket (for instance the crossing found in the previous mode); returns
@@ -245,7 +247,7 @@ def open_cross_guess(Ts, k, g, f, Pinf, dP_lo, alpha, L, direction, guess):
                              guess)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _newton_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess):
     """The root of D(s) = direction*(T(s) - L) on [lo, hi], where D < 0 before the root and
     D >= 0 after.
@@ -298,7 +300,7 @@ def _newton_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess)
     return hi
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _open_cross_search(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
     """The general search of :func:`open_cross`: bracket by doubling steps, then refine.
 
@@ -342,7 +344,7 @@ def _open_cross_search(T0, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
     return INF
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def cross(T0, valve, a, b, k, g, f, Pinf, dP, alpha, L, direction, s_lo):
     """First s >= s_lo at which the case's temperature reaches level L in ``direction``."""
     if valve:

@@ -56,6 +56,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .callee import callee
+
 from .flows import rate
 from .layout import CASE_A, CASE_B, CASE_F, CASE_G, CASE_K
 from .flows import closed_cross_up, phi, psi
@@ -107,25 +109,25 @@ CHEB8 = _cosine_matrix(8)
 CHEB16 = _cosine_matrix(NCH)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _case_temp(cs, q, T0, valve, A, B, alpha, s):
     return m_temp(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
                   cs[q, CASE_F], A, B, alpha, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _case_rate(cs, q, T, valve, P):
     return rate(T, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
                 cs[q, CASE_F], P)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _case_cross(cs, q, T0, valve, A, B, alpha, L, direction, s_lo):
     return m_cross(T0, valve, cs[q, CASE_A], cs[q, CASE_B], cs[q, CASE_K], cs[q, CASE_G],
                    cs[q, CASE_F], A, B, alpha, L, direction, s_lo)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def speed_rates(r0, Tr, Vr, cs, A, B, alpha):
     """r0[q] = dT_q/ds at the start of the mode (degrees C / s): the coefficients from which
     :func:`clock_speed` evaluates the speed anywhere in the mode (O(N), once per mode)."""
@@ -134,7 +136,7 @@ def speed_rates(r0, Tr, Vr, cs, A, B, alpha):
         r0[q] = _case_rate(cs, q, Tr[q], Vr[q], P0)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _open_rate(s, r0q, k, g, A, B, alpha, Ea):
     """An open valve's dT/ds at s from its rate r0q at the mode's start (Ea = exp(-alpha s)):
     r0 e^{-k s} - g alpha B psi(k, alpha, s), or r0 e^{-k s} + g A phi(k, s) if alpha = 0."""
@@ -146,7 +148,7 @@ def _open_rate(s, r0q, k, g, A, B, alpha, Ea):
     return r0q * Ek - g * alpha * B * Ek * phi(alpha - k, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def clock_speed(s, r0, Vr, cs, A, B, alpha):
     """|dx/dt| at relative time s (arc length per second in (T_1, ..., T_N, P) space), from
     the rates r0 at the mode's start (:func:`speed_rates`).
@@ -174,14 +176,14 @@ def clock_speed(s, r0, Vr, cs, A, B, alpha):
     return math.sqrt(acc)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def window_entry(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """Relative time at which case i's trajectory enters the eps-neighbourhood of its active
     facet in the current mode (inf if never): the start of :func:`clock_window`."""
     return _case_cross(cs, i, Tr[i], Vr[i], A, B, alpha, thr - direction * eps, direction, 0.0)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def window_end(i, s_in, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """(s_out, forced): the end of the window that starts at s_in (< inf), and whether it
     ends by the forced switch (u = eps) rather than by leaving the neighbourhood."""
@@ -205,7 +207,7 @@ def window_end(i, s_in, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     return s_force, True
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """Relative window [s_in, s_out] of the current mode during which case i's trajectory lies
     in the eps-neighbourhood of its active facet, and whether it ends by the forced switch
@@ -217,7 +219,7 @@ def clock_window(i, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     return s_in, s_out, forced
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def intensity(i, s, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha):
     """w(s) = h(u_i(x(s))) times d(clock)/ds for case i at relative time s (1/s)."""
     Ti = _case_temp(cs, i, Tr[i], Vr[i], A, B, alpha, s)
@@ -233,7 +235,7 @@ def intensity(i, s, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha):
     return w
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _smooth_factor(i, sigma, s_f, P_f, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B,
                    alpha):
     """H = w (s_f - s) at s = s_f - sigma on a piece ending at the pole s_f.
@@ -265,7 +267,7 @@ def _smooth_factor(i, sigma, s_f, P_f, clock, Tr, Vr, cs, r0, thr, direction, ep
     return c * sigma / gap
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _pole_residue(i, s_f, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha):
     """c(s_f) / u'(s_f): the limit of w (s_f - s) at the forced point (inf if u' = 0)."""
     T_f = thr + direction * eps
@@ -279,7 +281,7 @@ def _pole_residue(i, s_f, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alph
     return c / du
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _others_speed_sq(row, n, i, r0, Vr, cs, A, B, alpha):
     """At the n nodes row[SCR_S:]: row[SCR_EA + j] = exp(-alpha s_j) and row[SCR_ACC + j] =
     (dP/ds)^2 + sum over q != i of (dT_q/ds)^2 (the closed forms of :func:`clock_speed`).
@@ -312,7 +314,7 @@ def _others_speed_sq(row, n, i, r0, Vr, cs, A, B, alpha):
                 row[SCR_ACC + j] += d * d
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B,
          alpha):
     """Interpolate the piece's smooth function at n Chebyshev points: w itself, or on the
@@ -436,7 +438,7 @@ def _fit(row, base, n, i, s_a, s_b, sing, clock, Tr, Vr, cs, r0, thr, direction,
     return tail, scale, p1
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _integrate_coeffs(row, base, n, h):
     """Replace the n coefficients a_k by the n + 1 coefficients of the antiderivative (times
     the half-width h), zero at the piece's left end."""
@@ -462,7 +464,7 @@ def _integrate_coeffs(row, base, n, h):
         row[o + k] = h * Acoef[k]
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _clenshaw(row, o, m, t):
     """sum_{k < m} row[o + k] T_k(t)."""
     b1 = 0.0
@@ -474,7 +476,7 @@ def _clenshaw(row, o, m, t):
     return t * b1 - b2 + row[o]
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _piece_value(row, base, s):
     """int_{s_a}^{s} w over the piece (s in [s_a, s_b])."""
     s_a = row[base + PIECE_SA]
@@ -490,7 +492,7 @@ def _piece_value(row, base, s):
     return v
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _piece_eval(row, base, s):
     """(Lambda, w, w') of the piece at s (its integral from s_a, and the first two
     derivatives): one Clenshaw recurrence and its two derivatives in t, run together (three
@@ -532,7 +534,7 @@ def _piece_eval(row, base, s):
     return v, w, dw
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _solve_piece(row, base, rem, need):
     """The s in piece ``base`` at which its integral reaches rem (> 0; the piece's total is at
     least rem): safeguarded Halley iteration on the piece's explicit Lambda (bisection when a
@@ -580,7 +582,7 @@ def _solve_piece(row, base, rem, need):
     return hi
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _rates_for(clock, Tr, Vr, cs, A, B, alpha):
     """The speed coefficients for the entry points that are not handed them (an allocation:
     not for the kernels' inner loops; the time clock needs none and gets Tr as a stand-in)."""
@@ -591,7 +593,7 @@ def _rates_for(clock, Tr, Vr, cs, A, B, alpha):
     return r0
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     """Find case i's window in the mode and represent Lambda on the whole of it in ``row``
     (float64 [HZ_COLS]). Returns (s_in, s_end, forced): the window's start, the end of the
@@ -605,7 +607,7 @@ def hazard_build(row, i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha):
     return s_in, row[HZ_S_OUT], row[HZ_FORCED] != 0.0
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def hazard_represent(row, i, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, alpha, s_in,
                      s_out, forced, need, s_cap):
     """Represent Lambda on case i's window (s_in, s_out, forced) from s_in on, piece by piece
@@ -760,7 +762,7 @@ def hazard_represent(row, i, clock, Tr, Vr, cs, r0, thr, direction, eps, A, B, a
         sa = sb
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def hazard_pole(row):
     """Where this representation puts the pole of w (the forced point; inf if none): s_out,
     or for the closed form its own s_in + log1p(g0 / C) / a (equal to rounding)."""
@@ -771,7 +773,7 @@ def hazard_pole(row):
     return row[HZ_S_OUT]
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def hazard_cum(row, s):
     """Lambda(s) = int_{s_in}^{min(s, s_out)} w (0 before the window); inf at the pole."""
     s_in = row[HZ_S_IN]
@@ -803,7 +805,7 @@ def hazard_cum(row, s):
     return 0.0
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def hazard_total(row):
     """Lambda over the whole window (inf for a forced window)."""
     if row[HZ_FORCED] != 0.0:
@@ -811,7 +813,7 @@ def hazard_total(row):
     return hazard_cum(row, row[HZ_S_OUT])
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def hazard_solve(row, need):
     """The s in the represented window with Lambda(s) = need > 0 (inf if its total is less).
     Closed form for the closed-valve time clock; else safeguarded Newton on the piece's
@@ -840,7 +842,7 @@ def hazard_solve(row, need):
     return INF
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B, alpha,
                     s_cap):
     """Relative time at which lam_i + Lambda reaches E_i in this mode (inf if not), the window
@@ -865,7 +867,7 @@ def clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, 
     return s_sw, s_in, row[HZ_S_OUT], s_stop
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def closed_time_switch(T0, a, b, T_u, eps, need):
     """Seconds from a closed valve's state T0 (degrees C) to its switching under the time
     clock, with ``need`` = E - lam of its exponential target still to integrate: the entry
@@ -886,7 +888,7 @@ def closed_time_switch(T0, a, b, T_u, eps, need):
     return s_in + math.log1p(g0 * (-math.expm1(-a * C * need)) / C) / a
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def closed_time_lam(T0, a, b, T_u, eps, d):
     """Lambda of the time clock accumulated by a closed valve over the d seconds from its
     state T0 (0 before the neighbourhood)."""

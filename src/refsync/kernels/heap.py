@@ -8,8 +8,10 @@ come out in no particular order (the kernel sorts simultaneous switchings by cas
 import numpy as np
 from numba import njit
 
+from .callee import callee
 
-@njit(cache=True, no_cfunc_wrapper=True)
+
+@callee(cache=True)
 def heap_push(keys, items, n, key, item):
     """Insert (key, item) into the heap of size n; returns n + 1."""
     p = n
@@ -25,7 +27,7 @@ def heap_push(keys, items, n, key, item):
     return n + 1
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _sift_down(keys, items, n, p, key, item):
     """Place (key, item) at slot p of a heap of size n whose children of p are heaps."""
     while True:
@@ -43,7 +45,7 @@ def _sift_down(keys, items, n, p, key, item):
     items[p] = item
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def heap_pop(keys, items, n):
     """Remove the minimum of a non-empty heap of size n; returns its item and n - 1 (the
     key was keys[0] before the call)."""
@@ -54,7 +56,7 @@ def heap_pop(keys, items, n):
     return item, n
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def heapify(keys, items, n):
     """Make keys[:n], items[:n] a heap in place (O(n))."""
     for p in range(n // 2 - 1, -1, -1):

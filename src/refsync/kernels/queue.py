@@ -55,6 +55,8 @@ import types
 import numpy as np
 from numba import njit
 
+from .callee import callee
+
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
                        lock_free_time, lock_is_free, lock_record_opening, record_event,
@@ -94,7 +96,7 @@ MAX_EVENTS_PER_RESET = 4096
 QSTATS = ("refinements", "band_resets", "switchings", "open_valve_sum")
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _open_temp(Tref, d, Yref, Yg, k, g, f, Pc):
     """Temperature (degrees C) of an open valve d seconds after it was stored as
     (Tref, Yref), with its group's accumulator Yg (around P_c = Pc) at that time."""
@@ -109,7 +111,7 @@ def _open_temp(Tref, d, Yref, Yg, k, g, f, Pc):
     return E * Tref + (f + g * Pc) * ph + g * (Yg - E * Yref)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _open_lb(T, tq, k, g, f, L, Pa, Pb):
     """Lower bound (absolute s) on the time at which an open valve at temperature T at time
     tq cools to L, valid while P stays in [Pa, Pb]; inf if it cannot get there in the band."""
@@ -120,7 +122,7 @@ def _open_lb(T, tq, k, g, f, L, Pa, Pb):
     return tq + s - (LB_ABS + LB_REL * (s + abs(tq)))
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _acc_advance(Y, k, Pc, A, B, alpha, s, lin):
     """The accumulator Y_G (dY/dt = -k Y + P - P_c) s seconds on in the mode (A, B, alpha);
     ``lin``: alpha = 0 (kernels/rack.py)."""
@@ -129,7 +131,7 @@ def _acc_advance(Y, k, Pc, A, B, alpha, s, lin):
     return open_state(Y, k, 1.0, -Pc, A, B, alpha, s)[0]
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _level(q, valve_q, Tl, Tu, eps, U):
     """Temperature level (degrees C) at which case q switches on its active facet."""
     if valve_q:
@@ -137,7 +139,7 @@ def _level(q, valve_q, Tl, Tu, eps, U):
     return Tu[q] + U if eps[q] > 0.0 else Tu[q]
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _age(q, t_now, tc, s, tref, cref):
     """Seconds from case q's stored state to t_now + s: the clock is t_now + tc, with tc the
     rounding error of the running sum of steps (compensated summation), so that ages are the
@@ -145,7 +147,7 @@ def _age(q, t_now, tc, s, tref, cref):
     return ((t_now - tref[q]) + (tc - cref[q])) + s
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Ynow, group, Pc, a, b, k, g, f):
     """Temperature of case q at time t_now + s, with Ynow the accumulators then."""
     d = _age(q, t_now, tc, s, tref, cref)
@@ -155,7 +157,7 @@ def _case_temp(q, t_now, tc, s, Vr, tref, cref, Tref, Yref, Ynow, group, Pc, a, 
     return temp_closed(Tref[q], a[q], b[q], d)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _lock_defer(q, T, t_now, tc, free, over, a, b, Tu, wait):
     """Lockout: case q (closed, at temperature T now) waits; its relative opening time: the
     free time or the closed-flow crossing of T_u + over, whichever comes first (NOISE_WAIT 2
@@ -744,7 +746,7 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
 LEFT_OUT = "a path left out of the kernel variant run_one_queue_distance_norack was reached"
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _left_out(x):
     """Raise: a stub of the variant was called (the dispatch in run_ensemble_queue is wrong).
     The condition holds for every x (NaN included) but is decided at run time, so the stubs
@@ -753,38 +755,38 @@ def _left_out(x):
         raise AssertionError(LEFT_OUT)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _stub_clock_candidate(row, i, lam_i, E_i, clock, Tr, Vr, cs, thr, direction, eps, A, B,
                           alpha, s_cap):
     _left_out(s_cap)
     return s_cap, s_cap, s_cap, s_cap
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _stub_closed_time(T0, a, b, T_u, eps, s):
     _left_out(T0)
     return T0
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _stub_hazard_cum(row, s):
     _left_out(s)
     return s
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _stub_rack_next(stages, K, timer, A, B, alpha, p_on, p_off, min_step):
     _left_out(A)
     return A, 1
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _stub_open_cross_lin(T0, k, g, f, P0, c, L, direction, s_lo):
     _left_out(T0)
     return T0
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _stub_temp_open_lin(T0, k, g, f, P0, c, s):
     _left_out(T0)
     return T0

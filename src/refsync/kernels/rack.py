@@ -22,10 +22,12 @@ import math
 
 from numba import njit
 
+from .callee import callee
+
 from .flows import INF, cross, frozen_cross, open_critical, phi, pressure, temp
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def mode_coeffs(P0, alpha, forcing):
     """(A, B) of the mode with pressure P0 now, rate alpha (1/s) and forcing c (bar/s)."""
     if alpha == 0.0:
@@ -34,7 +36,7 @@ def mode_coeffs(P0, alpha, forcing):
     return Pinf, P0 - Pinf
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def lin_int(k, s):
     """int_0^s exp(-k (s - r)) r dr = (s - phi(k, s)) / k (s^2 / 2 at k = 0), without
     cancellation for small k s (series)."""
@@ -49,7 +51,7 @@ def lin_int(k, s):
     return (s - phi(k, s)) / k
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def m_pressure(A, B, alpha, s):
     """P(s) in the mode (A, B, alpha), bar."""
     if alpha == 0.0:
@@ -57,7 +59,7 @@ def m_pressure(A, B, alpha, s):
     return pressure(A, B, alpha, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def m_pressure_rate(A, B, alpha, s):
     """dP/ds in the mode (A, B, alpha), bar/s."""
     if alpha == 0.0:
@@ -65,13 +67,13 @@ def m_pressure_rate(A, B, alpha, s):
     return -alpha * (pressure(A, B, alpha, s) - A)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def temp_open_lin(T0, k, g, f, P0, c, s):
     """Open-valve temperature with P(s) = P0 + c s (no stage running)."""
     return T0 * math.exp(-k * s) + (g * P0 + f) * phi(k, s) + g * c * lin_int(k, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def m_temp(T0, valve, a, b, k, g, f, A, B, alpha, s):
     """Temperature of a case s seconds into the mode (A, B, alpha)."""
     if valve and alpha == 0.0:
@@ -79,7 +81,7 @@ def m_temp(T0, valve, a, b, k, g, f, A, B, alpha, s):
     return temp(T0, valve, a, b, k, g, f, A, B, alpha, s)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def m_open_critical(T0, k, g, f, A, B, alpha):
     """The critical point s* > 0 of the open-valve temperature in the mode, or -1 if none.
     For alpha = 0, T'(s) = T'(0) exp(-k s) + g c phi(k, s) vanishes at
@@ -98,7 +100,7 @@ def m_open_critical(T0, k, g, f, A, B, alpha):
     return math.log1p(x) / k
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _refine_lin(T0, k, g, f, P0, c, L, direction, lo, hi):
     """Root of direction*(T(s) - L) on [lo, hi] (from < 0 to >= 0, monotone) for the
     alpha = 0 open flow: safeguarded Newton (bisection when a step leaves the bracket)."""
@@ -122,7 +124,7 @@ def _refine_lin(T0, k, g, f, P0, c, L, direction, lo, hi):
     return hi
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def open_cross_lin(T0, k, g, f, P0, c, L, direction, s_lo):
     """First s >= s_lo with direction*(T(s) - L) >= 0 for the open flow with P = P0 + c s;
     inf if never. T has at most one critical point (T'' = -k T' + g c), so it is monotone on
@@ -156,7 +158,7 @@ def open_cross_lin(T0, k, g, f, P0, c, L, direction, s_lo):
     return INF
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def m_cross(T0, valve, a, b, k, g, f, A, B, alpha, L, direction, s_lo):
     """First s >= s_lo at which the case's temperature reaches L in ``direction``."""
     if valve and alpha == 0.0:
@@ -164,7 +166,7 @@ def m_cross(T0, valve, a, b, k, g, f, A, B, alpha, L, direction, s_lo):
     return cross(T0, valve, a, b, k, g, f, A, B, alpha, L, direction, s_lo)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def pressure_reach(A, B, alpha, L, direction, s_from):
     """First s >= s_from with direction*(P(s) - L) >= 0 in the mode; inf if never. P is
     monotone in a mode, so this is s_from or the closed-form crossing after it."""
@@ -180,7 +182,7 @@ def pressure_reach(A, B, alpha, L, direction, s_from):
     return max(math.log(B / (L - A)) / alpha, s_from)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def rack_next(stages, K, timer, A, B, alpha, p_on, p_off, min_step):
     """(s, direction) of the next stage change in the mode: direction +1 a start, -1 a stop;
     s = inf if none. ``timer`` is the time since the last change (inf before the first)."""

@@ -8,13 +8,15 @@ import math
 import numpy as np
 from numba import njit, uint64
 
+from .callee import callee
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+
+@callee(forceinline=True)
 def _rotl(x, k):
     return (x << uint64(k)) | (x >> uint64(64 - k))
 
 
-@njit(no_cfunc_wrapper=True)
+@callee
 def next_u64(s):
     """Advance the state ``s`` (uint64[4], in place) and return 64 random bits."""
     result = _rotl(s[1] * uint64(5), 7) * uint64(9)
@@ -28,13 +30,13 @@ def next_u64(s):
     return result
 
 
-@njit(no_cfunc_wrapper=True)
+@callee
 def uniform01(s):
     """A double uniform on [0, 1) with 53 random bits."""
     return float(next_u64(s) >> uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(no_cfunc_wrapper=True)
+@callee
 def exponential(s):
     """A draw of Exp(1): -log(1 - U) with U uniform on [0, 1)."""
     return -math.log1p(-uniform01(s))

@@ -52,6 +52,8 @@ import types
 import numpy as np
 from numba import njit
 
+from .callee import callee
+
 from . import flows
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,
@@ -84,8 +86,8 @@ def _inlined(module, names):
     for name in names:
         py = getattr(module, name)
         py = getattr(py, "py_func", py)  # the plain function under NUMBA_DISABLE_JIT
-        scope[name] = njit(forceinline=True, no_cfunc_wrapper=True)(types.FunctionType(py.__code__, scope, name,
-                                                               py.__defaults__, py.__closure__))
+        scope[name] = callee(forceinline=True)(types.FunctionType(py.__code__, scope, name,
+                                                                  py.__defaults__, py.__closure__))
     return [scope[name] for name in names]
 
 
@@ -96,15 +98,19 @@ def _inlined(module, names):
 # so that rounding in it never hides a switching (as kernels/queue.py's bounds).
 LB_ABS = 1e-9
 LB_REL = 1e-12
+# Rows of run_one_small's per-case work block.
+(W_LV, W_TREF, W_TREF_T, W_CREF, W_SCR, W_SX, W_TX, W_XS, W_INV_A, W_TSAT, W_INV_K,
+ W_INV_R) = range(12)
+W_ROWS = 12
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _closed_temp(cs, q, Tref, d):
     """Temperature (degrees C) of closed case q d seconds after its stored state Tref."""
     return temp_closed(Tref, cs[q, CASE_A], cs[q, CASE_B], d)
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _open_temp(cs, q, T, Pinf, dP, alpha, s):
     """Temperature (degrees C) of open case q s seconds into the mode (Pinf, dP, alpha), from
     T now."""
@@ -127,7 +133,7 @@ def _open_temp(cs, q, T, Pinf, dP, alpha, s):
 # brentq.
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def fast_log1p(u):
     """log(1 + u) for finite u > -1 from one ``log``. With w = fl(1 + u) and
     e = u - (w - 1): for |u| <= 1 this is Fast2Sum (w - 1 is exact by Sterbenz, w in
@@ -144,7 +150,7 @@ def fast_log1p(u):
     return math.log(w) + corr
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
     """:func:`refsync.kernels.flows.closed_cross_up` with 1/a and b/a (``Tsat``, degrees C)
     given: the first s >= 0 with T(s) >= L (inf if never)."""
@@ -155,7 +161,7 @@ def closed_cross_up_inv(T0, a, inv_a, Tsat, L):
     return fast_log1p((L - T0) / (Tsat - L)) * inv_a
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def closed_temp_inv(T0, a, Tsat, s):
     """Closed-valve temperature s seconds after T0: T0 + expm1(-a s) (T0 - b/a), the closed
     form of :func:`refsync.kernels.flows.temp_closed` with one transcendental call and no
@@ -163,7 +169,7 @@ def closed_temp_inv(T0, a, Tsat, s):
     return T0 + math.expm1(-a * s) * (T0 - Tsat)
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
     """(T(s), P(s)) of the open-valve flow: :func:`refsync.kernels.flows.open_state` with
     1/k (``inv_k``) and 1/(alpha - k) (``inv_r``) given; ``far`` says |alpha - k| >=
@@ -183,7 +189,7 @@ def open_eval(T0, k, g, f, Pinf, dP, alpha, inv_k, inv_r, far, s):
     return T, Pinf + dP * (1.0 + ea)
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
     """:func:`refsync.kernels.flows.frozen_cross` with 1/k given (one division)."""
     gap = L - T0
@@ -201,7 +207,9 @@ def frozen_cross_inv(T0, k, inv_k, forcing, L, direction):
     return -fast_log1p(-ky) * inv_k
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+# Called, not inlined: halley_lazy needs it in under 1 % of its calls, and as a function of its
+# own it compiles apart from the kernel (kernels/ahead.py).
+@callee(cache=True)
 def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, inv_k,
                      inv_r, far):
     """:func:`refsync.kernels.flows._newton_bracketed` with one division per step: the Halley
@@ -252,7 +260,7 @@ def halley_bracketed(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, hi, guess, 
     return hi
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, guess, inv_k,
                 inv_r, far):
     """The first crossing of L by the open flow (direction*(T(s) - L) >= 0), as
@@ -315,6 +323,50 @@ def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, gu
                             x, inv_k, inv_r, far)
 
 
+# Called, not inlined: the samples are written once per step that spans a sample time, and
+# as a function of its own this loop compiles apart from the kernel, in another process on a
+# first run (kernels/ahead.py; issue 12, item 3), which a helper LLVM inlines cannot.
+@callee(cache=True)
+def record_samples(r, t_now, step, inclusive, tc, Pinf, dP, alpha, times, cs, work, flags, Vr,
+                   counts, sm_x, sm_v, sm_count):
+    """Write the samples of :func:`run_one_small`'s trajectory r at the sample times in
+    [t_now, t_now + step) (and t_now + step itself where ``inclusive``): s seconds into the
+    mode (Pinf, dP, alpha: bar, bar, 1/s), open valves from ``work``'s T at t_now, closed ones
+    lazily from their stored state (``work``'s rows, ``flags``' far row). Marks the trajectory
+    BUFFER_FULL and stops where the sample buffer is full."""
+    t0 = times[RUN_T0]
+    sample_dt = times[RUN_SAMPLE_DT]
+    N = Vr.shape[0]
+    Tref = work[W_TREF]
+    tref = work[W_TREF_T]
+    cref = work[W_CREF]
+    tsat = work[W_TSAT]
+    inv_k = work[W_INV_K]
+    inv_r = work[W_INV_R]
+    far = flags[1]
+    while True:
+        tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
+        if tau > t_now + step or (tau == t_now + step and not inclusive):
+            break
+        if sm_count[r] >= sm_x.shape[1]:
+            counts[r, CNT_STATUS] = BUFFER_FULL
+            break
+        s = tau - t_now
+        c = sm_count[r]
+        for q in range(N):
+            if Vr[q]:
+                sm_x[r, c, q] = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F],
+                                          Pinf, dP, alpha, inv_k[q], inv_r[q], far[q] != 0,
+                                          s)[0]
+            else:
+                sm_x[r, c, q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                                ((t_now - tref[q]) + (tc - cref[q])) + s)
+            sm_v[r, c, q] = Vr[q]
+        sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
+        sm_count[r] = c + 1
+        counts[r, CNT_KSAMPLE] += 1
+
+
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
 # division by zero would be a bug either way; the results are the same).
 @njit(cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
@@ -343,13 +395,17 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     tc = 0.0                  # compensation: the clock is t_now + tc
     Pn = xr[N]
 
-    Lv = np.empty(N)          # level of the active facet, degrees C
-    Tref = np.empty(N)        # open: temperature at t_now; closed: at tref (degrees C)
-    tref = np.empty(N)        # closed: time of the stored state, s (and cref: its compensation)
-    cref = np.zeros(N)
-    scr = np.empty(N)         # closed: crossing time relative to tref, s
-    sx = np.empty(N)          # switching time relative to t_now, s
-    tx = np.full(N, -INF)     # open: the crossing found in the previous mode (absolute s)
+    # The per-case work arrays are rows of three blocks: one allocation each, and numba types
+    # one allocation per kind of block instead of one per array (issue 12, item 3: each
+    # np.empty / np.zeros / np.full signature is a compile of its own, about 0.05 CPU s).
+    work = np.empty((W_ROWS, N))
+    Lv = work[W_LV]           # level of the active facet, degrees C
+    Tref = work[W_TREF]       # open: temperature at t_now; closed: at tref (degrees C)
+    tref = work[W_TREF_T]     # closed: time of the stored state, s (and cref: its compensation)
+    cref = work[W_CREF]
+    scr = work[W_SCR]         # closed: crossing time relative to tref, s
+    sx = work[W_SX]           # switching time relative to t_now, s
+    tx = work[W_TX]           # open: the crossing found in the previous mode (absolute s)
     # At an opening, the crossing found at the case's previous opening with as many other
     # valves open (the same mode, for equal m), shifted by the change of the transient-free
     # crossing log(A / d) / k since then, starts the iteration (the transient-free crossing
@@ -357,21 +413,29 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     # openings of the paper preset, one flow evaluation more). The shift is log(A / A') / k -
     # log(d / d') / k, from three terms of the series of log(1 + x) where |x| < 1/64 (error
     # below x^4 / 4 / k: a guess within 1e-4 s), else from one log.
-    mem_s = np.full((N, N), -INF)  # [q, other open valves]: crossing found then, s after it
-    mem_A = np.empty((N, N))       # A = T0 - Tinf + g dP / (alpha - k) then (degrees C)
-    mem_d = np.empty((N, N))       # d = L - Tinf then (degrees C)
-    mem_iA = np.empty((N, N))      # 1 / A, 1 / d then
-    mem_id = np.empty((N, N))
-    fresh = np.zeros(N, dtype=np.int8)  # open: not looked at since its opening
+    memory = np.empty((5, N, N))
+    mem_s = memory[0]         # [q, other open valves]: crossing found then, s after it
+    mem_A = memory[1]         # A = T0 - Tinf + g dP / (alpha - k) then (degrees C)
+    mem_d = memory[2]         # d = L - Tinf then (degrees C)
+    mem_iA = memory[3]        # 1 / A, 1 / d then
+    mem_id = memory[4]
+    flags = np.empty((2, N), dtype=np.int8)
+    fresh = flags[0]          # open: not looked at since its opening
+    far = flags[1]            # |alpha - k| >= max(alpha, |k|) / 2
     rs = rng[r]
-    xs = np.empty(N)          # states at the switching instant
+    xs = work[W_XS]           # states at the switching instant
     # Per-case constants of the flows (see "The flows of the per-event loop" above).
     inv_alpha = 1.0 / alpha  # s
-    inv_a = np.empty(N)       # 1/a, s
-    tsat = np.empty(N)        # b/a: where the closed flow tends, degrees C
-    inv_k = np.empty(N)       # 1/k, s
-    inv_r = np.empty(N)       # 1/(alpha - k), s
-    far = np.empty(N, dtype=np.bool_)  # |alpha - k| >= max(alpha, |k|) / 2
+    inv_a = work[W_INV_A]     # 1/a, s
+    tsat = work[W_TSAT]       # b/a: where the closed flow tends, degrees C
+    inv_k = work[W_INV_K]     # 1/k, s
+    inv_r = work[W_INV_R]     # 1/(alpha - k), s
+    for q in range(N):
+        cref[q] = 0.0
+        tx[q] = -INF
+        fresh[q] = 0
+        for p in range(N):
+            mem_s[q, p] = -INF
     for q in range(N):
         a = cs[q, CASE_A]
         k = cs[q, CASE_K]
@@ -415,7 +479,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             fq = cs[q, CASE_F]
             ikq = inv_k[q]
             irq = inv_r[q]
-            fq_far = far[q]
+            fq_far = far[q] != 0
             T0 = Tref[q]
             L = Lv[q]
             opening = fresh[q] != 0
@@ -494,30 +558,10 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
             counts[r, CNT_STATUS] = ZENO
             break
 
-        if sample_dt > 0.0:
-            inclusive = (not switching) and t_now + step >= t_end
-            while True:
-                tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
-                if tau > t_now + step or (tau == t_now + step and not inclusive):
-                    break
-                if sm_count[r] >= sm_x.shape[1]:
-                    counts[r, CNT_STATUS] = BUFFER_FULL
-                    break
-                s = tau - t_now
-                c = sm_count[r]
-                for q in range(N):
-                    if Vr[q]:
-                        sm_x[r, c, q] = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
-                                                  cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
-                                                  inv_r[q], far[q], s)[0]
-                    else:
-                        sm_x[r, c, q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
-                                                        ((t_now - tref[q]) + (tc - cref[q]))
-                                                        + s)
-                    sm_v[r, c, q] = Vr[q]
-                sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
-                sm_count[r] = c + 1
-                counts[r, CNT_KSAMPLE] += 1
+        if sample_dt > 0.0 and t0 + counts[r, CNT_KSAMPLE] * sample_dt <= t_now + step:
+            record_samples(r, t_now, step, (not switching) and t_now + step >= t_end, tc,
+                           Pinf, dP, alpha, times, cs, work, flags, Vr, counts, sm_x, sm_v,
+                           sm_count)
 
         # States at t_now + step: open valves always (their flow depends on P); closed ones
         # where recorded or switching. A valve switching at its own exact crossing is at its
@@ -533,7 +577,7 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
                 else:
                     xs[q], P_step = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
                                               cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
-                                              inv_r[q], far[q], step)
+                                              inv_r[q], far[q] != 0, step)
                     have_P = True
                 Tref[q] = xs[q]
             elif (record_states and record_events) or (switching and sx[q] - s_best <= tol):

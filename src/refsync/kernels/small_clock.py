@@ -78,6 +78,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .callee import callee
+
 from . import flows
 from .ensemble import (BUFFER_FULL, FINISHED, MAX_ZERO_STEPS_PER_CASE, RUNNING, TIE_ATOL,
                        TIE_RTOL, ZENO, record_event, step_within_sample_room)
@@ -97,7 +99,7 @@ from .threads import for_each_trajectory
 INF = math.inf
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def transient_free_cross(T0, k, g, f, Pinf, dP, alpha, L):
     """The open valve's crossing of L (s) with the pressure transient dropped:
     T(s) = Tinf + A exp(-k s) + B exp(-alpha s) without the B term; -inf where it has none.
@@ -135,7 +137,7 @@ BOUND_RTOL = 1e-10  # the bounds m and C are widened by this (relative) against 
 MIN_RATE_SHARE = 0.01
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def case_kind(valve_q, eps_q, clock, a, b, T_u):
     """How case q's switching is found while its valve stays ``valve_q`` (KIND_*). The closed
     form needs a closed flow that crosses the band's far edge (b / a > T_u + eps)."""
@@ -146,7 +148,7 @@ def case_kind(valve_q, eps_q, clock, a, b, T_u):
     return KIND_GENERAL
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def _rate_bound(d_a, d_f, E, upper):
     """Bound of |T'| over a window of span s where T'(s) = exp(-rate s) D(s) with D monotone,
     from T' at its ends (d_a, d_f) and E = exp(rate span): the upper bound if ``upper``, else
@@ -160,7 +162,7 @@ def _rate_bound(d_a, d_f, E, upper):
     return min(1.0, 1.0 / E) * min(Da, Df)
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pinf, dP, alpha, limit, guess_f, lb_in, c_in,
                     c_f):
     """Case q's window in the mode, from now (relative s): (status, s_a, s_f, rho,
@@ -264,7 +266,7 @@ def _thinning_setup(q, clock, Tcur, Vr, cs, eps, Pinf, dP, alpha, limit, guess_f
     return SETUP_THIN, s_a, s_f, m / C, Ef
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def _entry_bound(q, Tcur, Vr, cs, eps, Pn, Pinf, c_in):
     """A lower bound (relative s, >= 0) of case q's entry into the band of its active facet in
     this mode: 0 inside it; a closed valve's entry c_in (closed form); for an open valve the
@@ -281,7 +283,7 @@ def _entry_bound(q, Tcur, Vr, cs, eps, Pn, Pinf, c_in):
     return max(0.0, lb - (LB_ABS + LB_REL * lb))
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def _accept_ratio(q, sig, s_f, dP_f, clock, Vr, cs, eps, rho, r0, Pinf, dP, alpha):
     """(w / w_bar, T): the probability of keeping case q's candidate sigma s before its forced
     point s_f (relative s; dP_f = P(s_f) - Pinf), and its temperature there (degrees C).
@@ -312,7 +314,7 @@ def _accept_ratio(q, sig, s_f, dP_f, clock, Vr, cs, eps, rho, r0, Pinf, dP, alph
     return c * rho * sig / gap, T
 
 
-@njit(cache=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _fallback_candidate(row, q, clock, Tcur, Vr, cs, r0, eps, Pinf, dP, alpha, need, cap):
     """The Chebyshev fallback (as the dense kernel): (switching, stop, window start, end of the
     represented window) of case q in this mode, relative s, with ``need`` = E - lam still to
@@ -328,13 +330,13 @@ def _fallback_candidate(row, q, clock, Tcur, Vr, cs, r0, eps, Pinf, dP, alpha, n
     return s_sw, s_stop, w_in, row[HZ_S_OUT]
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def _closed_temp(cs, q, Tref, d):
     """Temperature (degrees C) of closed case q d seconds after its stored state Tref."""
     return temp_closed(Tref, cs[q, CASE_A], cs[q, CASE_B], d)
 
 
-@njit(forceinline=True, no_cfunc_wrapper=True)
+@callee(forceinline=True)
 def _open_temp(cs, q, T, Pinf, dP, alpha, s):
     """Temperature (degrees C) of open case q s seconds into the mode (Pinf, dP, alpha)."""
     return open_state(T, cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F], Pinf, dP, alpha, s)[0]

@@ -38,6 +38,8 @@ from __future__ import annotations
 
 from numba import njit, prange
 
+from .callee import callee
+
 from .layout import EV_T, EVI_CASE, EVI_VALVE
 
 # fold_event, fold_stage_change and fold_room are inlined into their callers (numba's
@@ -80,12 +82,12 @@ RI_LABEL, RI_PEAKS = 0, 1
 RI_COLS = 2
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)  # called from kernels only
+@callee(cache=True)
 def _clip(t, lo, hi):
     return min(max(t, lo), hi)
 
 
-@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
+@callee(cache=True, forceinline=True)
 def fold_room(r, fold):
     """Events trajectory r may still fold before its dwell-run buffer must be flushed."""
     run_f = fold[3]
@@ -93,7 +95,7 @@ def fold_room(r, fold):
     return run_f.shape[1] - acc_i[r, AI_RUNS_NEW]
 
 
-@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
+@callee(cache=True, forceinline=True)
 def fold_stage_change(r, t, p, fold):
     """Fold a stage change of the rack of trajectory r at time t (s), P = p (bar): no valve
     moves; inside an episode its P counts in the peak."""
@@ -103,7 +105,7 @@ def fold_stage_change(r, t, p, fold):
         acc_f[r, AF_EP_PEAK_T] = t
 
 
-@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
+@callee(cache=True, forceinline=True)
 def fold_event(r, t, case, new, p, fold):
     """Fold one valve event of trajectory r: at time t (s) valve ``case`` (0-based) switches
     to ``new`` (0/1) with P = p (bar)."""
@@ -145,7 +147,7 @@ def fold_event(r, t, case, new, p, fold):
 
 # Inlined into fold_event: a call passing eight arrays costs more than its body (measured:
 # 45 against 35 ns per folded event, paper preset, eps 0.15).
-@njit(cache=True, forceinline=True, no_cfunc_wrapper=True)
+@callee(cache=True, forceinline=True)
 def _count_episode(r, peak, start, fold_par, acc_f, acc_i, run_f, run_i):
     acc_f[r, AF_PEAK_SUM] += peak
     if peak > acc_f[r, AF_PEAK_MAX]:
@@ -172,7 +174,7 @@ def _count_episode(r, peak, start, fold_par, acc_f, acc_i, run_f, run_i):
     acc_f[r, AF_RUN_START] = start
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@callee(cache=True)
 def _fold_buffered(r, t, case, new, p, fold):
     """One buffered event (``case`` < 0: a stage change). A plain call: numba's inlining of
     fold_event straight into the prange body of reduce_events folds nothing (measured)."""
