@@ -155,6 +155,7 @@ def test_the_child_loads_the_crossing_fallback_compiled_here(tmp_path):
             C.compile_child(refsync.preset("paper"), refsync.NoiseSpec(epsilon=0.1))
         assert "run_one_small" in compiled, compiled
         assert "open_cross" not in compiled and "_open_cross_search" not in compiled, compiled
+        assert "halley_bracketed" not in compiled, compiled
         assert flows.open_cross.stats.cache_hits, flows.open_cross.stats
         print("ok")
     """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), C.ENV_SWITCH: "1"})

@@ -10,15 +10,16 @@ needed first and costs the most; the curve-intensity kernels
 depend on it. So :func:`overlapped` forks a child process
 that compiles the simulation kernels by a one-second simulation of the same kind
 (:func:`compile_child`; numba writes them to its cache), while this process compiles the
-small-N kernel's crossing fallback (:func:`compile_crossing_fallback`: numba loads a callee
-another process has cached while it types the caller) and the intensity kernels on a small
-synthetic run (:func:`compile_intensity`: the same functions, the same argument types) and
-imports the plotting modules (:func:`compile_here`). The dense evaluation of a trajectory and
-the summaries' window close, needed only after the first simulations, go to whichever process
-is free first (:data:`SHARED_UNITS`, :class:`Claims`). :meth:`ColdStart.wait` then waits for
-the child, and the first simulation here (the orbit's) loads the kernels from the cache. The
-two processes compile a few small flow helpers both (``kernels/flows.py``), with the same
-signatures: they write the same cache entries.
+small-N kernel's crossing fallbacks (:func:`compile_crossing_fallback`: numba loads a callee
+another process has cached while it types the caller; the child first compiles the dense
+evaluation of a trajectory, :data:`CHILD_LEAD`, so that they are there in time) and the exact
+intensity kernel on a small synthetic run (:func:`compile_intensity`: the same functions, the
+same argument types), and imports the plotting modules last (:func:`compile_here`). The
+summaries' window close and the sample-counting intensity, needed only after the first
+simulations, go to whichever process is free first (:data:`SHARED_UNITS`, :class:`Claims`).
+:meth:`ColdStart.wait` then waits for the child, and the first simulation here (the orbit's)
+loads the kernels from the cache. The two processes compile a few small flow helpers both
+(``kernels/flows.py``), with the same signatures: they write the same cache entries.
 
 Only where it can pay and is safe (:mod:`refsync.forked`): Linux, no other thread running in
 this process, numba's JIT not disabled, and the simulation kernel not in the cache yet;
@@ -107,32 +108,47 @@ def _compile_dense(plant) -> None:
     dense_trajectory(synthetic_run(plant), 0, (1.0, 2.0), max_step=0.5, plant=plant)
 
 
+def _compile_samples_intensity(plant) -> None:
+    compile_intensity(plant, estimators=("samples",))
+
+
 def _compile_window(plant) -> None:
     from ..kernels import summaries as KS
     from ..summaries import empty_fold
     KS.finish_window(empty_fold(plant.n_cases))
 
 
-# What either process may compile once its own share is done, in the child's order (the dense
-# evaluation of a trajectory, the summaries' window close): the child takes them after the
-# simulation, this process from the end after the intensity, so whichever is free first works
-# on: the two finish about together.
-SHARED_UNITS = {"dense_kernel": _compile_dense, "finish_window": _compile_window}
+# What either process may compile, needed only after the first simulations (the dense
+# evaluation of a trajectory, the summaries' window close, the sample-counting intensity).
+# The child starts with the first
+# (CHILD_LEAD, below) and takes the rest after the simulation; this process takes them from
+# the end after the intensity, so whichever is free first works on.
+SHARED_UNITS = {"dense_kernel": _compile_dense, "finish_window": _compile_window,
+                "samples_intensity": _compile_samples_intensity}
+# What the child compiles before the simulation: the time this process needs to have the
+# small-N kernel's crossing fallbacks in the cache before the child's compile reaches them
+# (compile_crossing_fallback). Measured with numba's compile events in a cold run: with the
+# simulation first, the child reached both 2.2 s after the fork, before this process had
+# them, and compiled them itself; with the dense kernel first (1.7 s after the fork, numba's
+# start-up included), it loaded both, and the two processes finished within 0.7 s.
+CHILD_LEAD = ("dense_kernel",)
 
 
-def compile_shared(plant, claims: Claims | None, reverse: bool = False) -> None:
-    """Compile the :data:`SHARED_UNITS` that ``claims`` leaves to this process (all where
-    ``claims`` is None), in their order or the reverse."""
-    names = list(SHARED_UNITS)
+def compile_shared(plant, claims: Claims | None, reverse: bool = False, only=None) -> None:
+    """Compile the :data:`SHARED_UNITS` (those named in ``only`` where given) that ``claims``
+    leaves to this process (all where ``claims`` is None), in their order or the reverse."""
+    names = [n for n in SHARED_UNITS if only is None or n in only]
     for name in (reversed(names) if reverse else names):
         if claims is None or claims.take(name):
             SHARED_UNITS[name](plant)
 
 
 def compile_child(plant, noise, claims: Claims | None = None) -> None:
-    """What the forked child compiles: :func:`compile_simulation`, then the shared units it
-    claims (:func:`compile_shared`: the dense evaluation of a trajectory and the summaries'
-    window close, which the main process needs only after its first simulations)."""
+    """What the forked child compiles: the :data:`CHILD_LEAD` units, :func:`compile_simulation`,
+    then the other shared units it claims (:func:`compile_shared`: the dense evaluation of a
+    trajectory and the summaries' window close, which the main process needs only after its
+    first simulations)."""
+    compile_shared(plant, claims, only=CHILD_LEAD)
     compile_simulation(plant, noise)
     compile_shared(plant, claims)
 
@@ -147,16 +163,22 @@ def start_simulation_compile(plant, noise, claims: Claims | None = None) -> Cold
 
 
 def compile_crossing_fallback() -> None:
-    """Compile :func:`refsync.kernels.flows.open_cross` (and its callees) with the signature
-    the small-N kernel calls it with (ten float64: ``halley_lazy``'s fallback where the
-    frozen-pressure bracket has no finite end), unless it is cached. The simulation kernel
-    calls it but does not inline it; numba loads a callee that another process has cached
-    while it types the caller, so compiled here it leaves the child's compile (measured: 2.6
-    CPU s here, the child's 13.3 s down to 9.9 s). ``tests/test_cold_start.py`` checks that
-    the child then does not compile it again. The same as a first ``simulate`` compiles ahead
+    """Compile :func:`refsync.kernels.flows.open_cross` and
+    :func:`refsync.kernels.small.halley_bracketed` (and their callees) with the signatures
+    the small-N kernel calls them with (``halley_lazy``'s fallbacks: where the frozen-pressure
+    bracket has no finite end, and the bracketed Halley iteration), unless they are cached.
+    The simulation kernel calls them but does not inline them; numba loads a callee that
+    another process has cached while it types the caller, so compiled here they leave the
+    child's compile (measured for open_cross alone: 2.6 CPU s here, the child's 13.3 s down to
+    9.9 s). ``tests/test_cold_start.py`` checks that the child then does not compile them
+    again. The first two of what a first ``simulate`` compiles ahead
     (:mod:`refsync.kernels.ahead`)."""
     from ..kernels import ahead
-    ahead.compile_callees("small")
+    # Only the crossing's two fallbacks: the child's compile reaches the later callees (the
+    # samples, the noise draw, the event record) about when this process could have them
+    # (measured: each compiled in both processes, within 0.3 s of each other), so they
+    # stay with the child and this process goes on to the intensity kernels.
+    ahead.compile_callees("small", first=2)
 
 
 def synthetic_run(plant):
@@ -180,15 +202,20 @@ def synthetic_run(plant):
                                         "epsilon": 0.0, "n": 1})
 
 
-def compile_intensity(plant, planes=None) -> None:
-    """Compile the exact and sample-counting curve-intensity kernels that
+def compile_intensity(plant, planes=None, estimators=("exact", "samples")) -> None:
+    """Compile the curve-intensity kernels of ``estimators`` that
     :func:`refsync.analysis.reproduction.reproduce_figure4` runs after its simulations (on
-    :func:`synthetic_run`, through the same functions) and import the plotting modules."""
+    :func:`synthetic_run`, through the same functions)."""
     from .intensity import DEFAULT_PLANES, intensity_planes
     run = synthetic_run(plant)
-    for est in ("exact", "samples"):
+    for est in estimators:
         intensity_planes(run, planes or DEFAULT_PLANES, bins=2, estimators=(est,),
                          quantities=("arclength", "time"), interval=(0.0, 1.0), plant=plant)
+
+
+def import_plotting() -> None:
+    """Import matplotlib's pyplot with the Agg backend (about 0.5 s: the warm run does it too,
+    so this process does it last, while the child may still be compiling)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot  # noqa: F401
@@ -196,13 +223,13 @@ def compile_intensity(plant, planes=None) -> None:
 
 def compile_here(plant, planes=None, claims: Claims | None = None) -> None:
     """What this process compiles while the child compiles the simulation:
-    :func:`compile_crossing_fallback`, :func:`compile_intensity`, then the shared units the
-    child has not claimed yet (:func:`compile_shared`, from the end). CPU s, paper preset,
-    each measured in one process: child 9.9 simulation, here 2.6 crossing + 9.6 intensity;
-    the shared units 1.3 (dense 0.8, window 0.5)."""
+    :func:`compile_crossing_fallback`, the exact curve intensity (:func:`compile_intensity`),
+    the shared units the child has not claimed yet (:func:`compile_shared`, from the end),
+    then :func:`import_plotting`."""
     compile_crossing_fallback()
-    compile_intensity(plant, planes)
+    compile_intensity(plant, planes, estimators=("exact",))
     compile_shared(plant, claims, reverse=True)
+    import_plotting()
 
 
 def overlapped(plant, noise) -> ColdStart:

@@ -86,10 +86,10 @@ def cached(dispatcher) -> bool:
         return False
 
 
-def compile_callees(kernel: str) -> None:
-    """Compile ``kernel``'s callees (:func:`_callees`) with their signatures, each unless it
-    is cached."""
-    for dispatcher, signature in _callees(kernel):
+def compile_callees(kernel: str, first: int | None = None) -> None:
+    """Compile ``kernel``'s callees (:func:`_callees`; only the ``first`` of them where given)
+    with their signatures, each unless it is cached."""
+    for dispatcher, signature in _callees(kernel)[:first]:
         if not cached(dispatcher):
             dispatcher.compile(signature)
 
