@@ -344,27 +344,49 @@ def record_samples(r, t_now, step, inclusive, tc, Pinf, dP, alpha, times, cs, wo
     inv_k = work[W_INV_K]
     inv_r = work[W_INV_R]
     far = flags[1]
+    # How many sample times the step spans (and whether they fit), then case by case: the
+    # per-case constants stay in registers over the samples (the arrays are arguments here,
+    # which the compiler cannot prove apart from the sample buffer).
+    k0 = counts[r, CNT_KSAMPLE]
+    c0 = sm_count[r]
+    room = sm_x.shape[1] - c0
+    t_to = t_now + step
+    n = 0
     while True:
-        tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
-        if tau > t_now + step or (tau == t_now + step and not inclusive):
+        tau = t0 + (k0 + n) * sample_dt
+        if tau > t_to or (tau == t_to and not inclusive):
             break
-        if sm_count[r] >= sm_x.shape[1]:
+        if n >= room:
             counts[r, CNT_STATUS] = BUFFER_FULL
             break
-        s = tau - t_now
-        c = sm_count[r]
-        for q in range(N):
-            if Vr[q]:
-                sm_x[r, c, q] = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G], cs[q, CASE_F],
-                                          Pinf, dP, alpha, inv_k[q], inv_r[q], far[q] != 0,
-                                          s)[0]
-            else:
-                sm_x[r, c, q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
-                                                ((t_now - tref[q]) + (tc - cref[q])) + s)
-            sm_v[r, c, q] = Vr[q]
-        sm_x[r, c, N] = Pinf + dP * math.exp(-alpha * s)
-        sm_count[r] = c + 1
-        counts[r, CNT_KSAMPLE] += 1
+        n += 1
+    for q in range(N):
+        T0 = Tref[q]
+        if Vr[q]:
+            k = cs[q, CASE_K]
+            g = cs[q, CASE_G]
+            f = cs[q, CASE_F]
+            ik = inv_k[q]
+            ir = inv_r[q]
+            fq = far[q] != 0
+            for j in range(n):
+                s = (t0 + (k0 + j) * sample_dt) - t_now
+                sm_x[r, c0 + j, q] = open_eval(T0, k, g, f, Pinf, dP, alpha, ik, ir, fq, s)[0]
+        else:
+            a = cs[q, CASE_A]
+            ts = tsat[q]
+            since = (t_now - tref[q]) + (tc - cref[q])
+            for j in range(n):
+                s = (t0 + (k0 + j) * sample_dt) - t_now
+                sm_x[r, c0 + j, q] = closed_temp_inv(T0, a, ts, since + s)
+        v = Vr[q]
+        for j in range(n):
+            sm_v[r, c0 + j, q] = v
+    for j in range(n):
+        s = (t0 + (k0 + j) * sample_dt) - t_now
+        sm_x[r, c0 + j, N] = Pinf + dP * math.exp(-alpha * s)
+    sm_count[r] = c0 + n
+    counts[r, CNT_KSAMPLE] = k0 + n
 
 
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
