@@ -70,7 +70,15 @@ Compilation options (cold start: ``benchmarks/cold_start.py``, docs/performance.
 * Helpers called per event are ``forceinline=True`` (LLVM's ``alwaysinline``), never numba's
   ``inline="always"``, which copies, types and lowers the callee's IR anew at every call site
   (10 s more cold compile for the distance kernel, 42 s for the time-clock one, same speed).
-* Helpers that Python never calls (the intensity kernels') also skip the CPython wrapper.
+* Helpers that only compiled code calls skip the CPython wrapper: ``kernels.callee``'s
+  ``@callee`` (a call from Python runs a twin compiled with the wrapper, never cached; numba
+  would crash), the intensity kernels' ``helper``. The wrapper was most of a small helper's
+  cold compile: 36.5 against 18.6 ms for a two-float function, 369 against 217 ms for one
+  taking twelve 2-d arrays (one process, CPU time, numba 0.68). The kernels' entry points
+  (called from Python threads) keep it.
+* Allocations: each ``np.empty``/``np.zeros``/``np.full`` signature (shape type, dtype) is a
+  compile of its own (about 0.05 CPU s); ``run_one_small`` takes its per-case work arrays as
+  rows of three blocks.
 * One set of argument types per callee: numba compiles a callee once per distinct argument
   types, and a constant is a type of its own (``Literal[int](0)``), also where a variable
   starts as a constant and becomes an int64 later (type inference types the calls with
