@@ -31,7 +31,6 @@ import numpy as np
 from numba import njit
 
 from .callee import callee
-
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_OPEN_LAST, CLK_OPEN_OTHER, CLK_T, CLK_TIMER, CNT_J,
                      CNT_KSAMPLE, CNT_OPEN_CASE, CNT_STAGES, CNT_STATUS, CTRL_MIN_STEP,

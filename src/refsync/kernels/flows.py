@@ -22,8 +22,6 @@ Newton) decides.
 """
 import math
 
-from numba import njit
-
 from .callee import callee
 
 INF = math.inf

@@ -54,10 +54,8 @@ takes about two (Halley, with Lambda's first two derivatives from the same Clens
 import math
 
 import numpy as np
-from numba import njit
 
 from .callee import callee
-
 from .flows import rate
 from .layout import CASE_A, CASE_B, CASE_F, CASE_G, CASE_K
 from .flows import closed_cross_up, phi, psi

@@ -6,7 +6,6 @@ A heap of size ``n`` is a pair of arrays: ``keys[:n]`` (float64, the priorities)
 come out in no particular order (the kernel sorts simultaneous switchings by case itself).
 """
 import numpy as np
-from numba import njit
 
 from .callee import callee
 

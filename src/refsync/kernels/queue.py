@@ -56,7 +56,6 @@ import numpy as np
 from numba import njit
 
 from .callee import callee
-
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
                        lock_free_time, lock_is_free, lock_record_opening, record_event,

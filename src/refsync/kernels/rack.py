@@ -20,10 +20,8 @@ condition holds then) or the crossing of p_on (upwards) or p_off (downwards) aft
 """
 import math
 
-from numba import njit
 
 from .callee import callee
-
 from .flows import INF, cross, frozen_cross, open_critical, phi, pressure, temp
 
 

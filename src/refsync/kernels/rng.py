@@ -6,7 +6,7 @@ trajectory's draws depend on the seed and its index only, never on threads or wo
 import math
 
 import numpy as np
-from numba import njit, uint64
+from numba import uint64
 
 from .callee import callee
 

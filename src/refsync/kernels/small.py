@@ -53,7 +53,6 @@ import numpy as np
 from numba import njit
 
 from .callee import callee
-
 from . import flows
 
 from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, FINISHED, MAX_ZERO_STEPS_PER_CASE,

@@ -79,7 +79,6 @@ import numpy as np
 from numba import njit
 
 from .callee import callee
-
 from . import flows
 from .ensemble import (BUFFER_FULL, FINISHED, MAX_ZERO_STEPS_PER_CASE, RUNNING, TIE_ATOL,
                        TIE_RTOL, ZENO, record_event, step_within_sample_room)

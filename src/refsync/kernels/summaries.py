@@ -39,7 +39,6 @@ from __future__ import annotations
 from numba import njit, prange
 
 from .callee import callee
-
 from .layout import EV_T, EVI_CASE, EVI_VALVE
 
 # fold_event, fold_stage_change and fold_room are inlined into their callers (numba's
