@@ -45,3 +45,19 @@ def callee(function=None, *, cache: bool = False, **options):
             dispatcher.__class__ = Callee
         return dispatcher
     return decorate if function is None else decorate(function)
+
+
+@callee(cache=True, forceinline=True)
+def hold(*arrays):
+    """Does nothing: a last use of the arrays, at the exit of a branching callee that takes
+    arrays (``hold(a, b)`` as its last statement, and before any early ``return``).
+
+    Why: numba increfs each array argument on entry and decrefs it after its last use on each
+    path. Where that last use differs between branches, LLVM's function passes merge the
+    branches' decrefs through a phi node before numba's reference-count pruner runs, and the
+    pruner no longer pairs them with the entry's increfs: two atomic operations per array per
+    call stay in the caller's loop, inlined or not. A use of every array at every exit keeps
+    the decrefs in one place, where they are pruned. Measured (``benchmarks/refcounts.py``):
+    the streaming fold of a valve event, five arrays, 41 ns per event with them, 6 ns
+    without."""
+    return

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .callee import callee
+from .callee import callee, hold
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_OPEN_LAST, CLK_OPEN_OTHER, CLK_T, CLK_TIMER, CNT_J,
                      CNT_KSAMPLE, CNT_OPEN_CASE, CNT_STAGES, CNT_STATUS, CTRL_MIN_STEP,
@@ -76,6 +76,7 @@ def lock_record_opening(q, t, clock_row, count_row):
         clock_row[CLK_OPEN_OTHER] = clock_row[CLK_OPEN_LAST]
         count_row[CNT_OPEN_CASE] = q
     clock_row[CLK_OPEN_LAST] = t
+    hold(clock_row, count_row)  # (callee.hold: no reference counts in the caller's loop)
 
 
 @callee(cache=True)
@@ -123,6 +124,7 @@ def record_event(r, t_ev, j_ev, q, valve_q, stages, X, P_ev, record_states, ev_r
             ev_real[r, c, 1 + p] = X[p]
         ev_real[r, c, 1 + N] = P_ev
     ev_count[r] = c + 1
+    hold(X, ev_real, ev_int, ev_count)  # (callee.hold: no reference counts in the caller's loop)
 
 
 @callee(cache=True)
@@ -130,16 +132,16 @@ def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, A, B, alpha, cs, t0, sam
                     counts, sm_x, sm_v, sm_count):
     """Write the samples with t_from <= t0 + k dt < t_to (<= t_to if inclusive). Returns False
     (and writes nothing more) if the sample buffer fills."""
-    if sample_dt <= 0.0:
-        return True
     N = Tr.shape[0]
     cap = sm_x.shape[1]
-    while True:
+    room = True
+    while sample_dt > 0.0:
         tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
         if tau > t_to or (tau == t_to and not inclusive):
-            return True
+            break
         if sm_count[r] >= cap:
-            return False
+            room = False
+            break
         s = tau - t_from
         c = sm_count[r]
         for q in range(N):
@@ -148,6 +150,8 @@ def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, A, B, alpha, cs, t0, sam
         sm_x[r, c, N] = m_pressure(A, B, alpha, s)
         sm_count[r] = c + 1
         counts[r, CNT_KSAMPLE] += 1
+    hold(Tr, Vr, cs, counts, sm_x, sm_v, sm_count)  # (callee.hold)
+    return room
 
 
 @callee(cache=True)

@@ -7,7 +7,7 @@ come out in no particular order (the kernel sorts simultaneous switchings by cas
 """
 import numpy as np
 
-from .callee import callee
+from .callee import callee, hold
 
 
 @callee(cache=True)
@@ -52,6 +52,7 @@ def heap_pop(keys, items, n):
     n -= 1
     if n > 0:  # the root as int64: one compile of _sift_down, not one more for the literal 0
         _sift_down(keys, items, n, np.int64(0), keys[n], items[n])
+    hold(keys, items)  # (callee.hold: no reference counts in the caller's loop)
     return item, n
 
 

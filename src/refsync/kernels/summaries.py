@@ -38,7 +38,7 @@ from __future__ import annotations
 
 from numba import njit, prange
 
-from .callee import callee
+from .callee import callee, hold
 from .layout import EV_T, EVI_CASE, EVI_VALVE
 
 # fold_event, fold_stage_change and fold_room are inlined into their callers (numba's
@@ -102,6 +102,7 @@ def fold_stage_change(r, t, p, fold):
     if acc_i[r, AI_N_OPEN] > 0 and p > acc_f[r, AF_EP_PEAK]:
         acc_f[r, AF_EP_PEAK] = p
         acc_f[r, AF_EP_PEAK_T] = t
+    hold(acc_f, acc_i)
 
 
 @callee(cache=True, forceinline=True)
@@ -142,6 +143,7 @@ def fold_event(r, t, case, new, p, fold):
         if peak_t >= lo and peak_t <= t_end:
             _count_episode(r, peak, acc_f[r, AF_EP_START], fold_par, acc_f, acc_i, run_f,
                            run_i)
+    hold(fold_par, acc_f, acc_i, run_f, run_i)  # (callee.hold: no reference counts)
 
 
 # Inlined into fold_event: a call passing eight arrays costs more than its body (measured:
@@ -161,16 +163,17 @@ def _count_episode(r, peak, start, fold_par, acc_f, acc_i, run_f, run_i):
     cur = acc_i[r, AI_RUN_LABEL]
     if cur == label:
         acc_i[r, AI_RUN_COUNT] += 1
-        return
-    if cur >= 0:  # a run ends where the next begins
-        k = acc_i[r, AI_RUNS_NEW]
-        run_f[r, k] = start - acc_f[r, AF_RUN_START]
-        run_i[r, k, RI_LABEL] = cur
-        run_i[r, k, RI_PEAKS] = acc_i[r, AI_RUN_COUNT]
-        acc_i[r, AI_RUNS_NEW] = k + 1
-    acc_i[r, AI_RUN_LABEL] = label
-    acc_i[r, AI_RUN_COUNT] = 1
-    acc_f[r, AF_RUN_START] = start
+    else:
+        if cur >= 0:  # a run ends where the next begins
+            k = acc_i[r, AI_RUNS_NEW]
+            run_f[r, k] = start - acc_f[r, AF_RUN_START]
+            run_i[r, k, RI_LABEL] = cur
+            run_i[r, k, RI_PEAKS] = acc_i[r, AI_RUN_COUNT]
+            acc_i[r, AI_RUNS_NEW] = k + 1
+        acc_i[r, AI_RUN_LABEL] = label
+        acc_i[r, AI_RUN_COUNT] = 1
+        acc_f[r, AF_RUN_START] = start
+    hold(fold_par, acc_f, acc_i, run_f, run_i)
 
 
 @callee(cache=True)
