@@ -64,13 +64,7 @@ from ..model.parameters import Plant
 from ..noise.thickening import NoiseSpec
 from ..results.io import json_ready
 from .prevalence import CI_METHODS, confidence_interval
-
-
-def brentq(*args, **kwargs):
-    """scipy.optimize.brentq, imported on first use (the import costs about 0.6 s, paid by
-    every sweep worker that only needs this module's names)."""
-    from scipy.optimize import brentq as _brentq
-    return _brentq(*args, **kwargs)
+from .roots import brentq
 
 
 BATCH = 256  # trajectories simulated at once (as refsync.analysis.prevalence)

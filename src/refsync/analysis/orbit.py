@@ -3,7 +3,8 @@
 For identical cases the synchronized orbit lies on the diagonal T_1 = ... = T_N: all valves
 open together at T_u and close together at T_l. Its *cut-out state* (all T_i = T_l, valves
 just closed, pressure p) is a fixed point of the one-dimensional return map p -> g(p), found
-by bracketed root finding (brentq) on g(p) - p. The period is the time between cut-outs.
+by bracketed root finding (Brent's method, :func:`refsync.analysis.roots.brentq`) on
+g(p) - p. The period is the time between cut-outs.
 
 Stability has two parts:
 
@@ -45,6 +46,7 @@ import numpy as np
 from ..errors import SimulationError
 from ..model.parameters import Plant
 from ..simulation import simulate
+from .roots import brentq
 
 
 @dataclass
@@ -149,7 +151,6 @@ def find_orbit(plant: Plant, offset: float = 1e-4) -> OrbitResult:
     p_min = plant.beta / plant.alpha
     g = lambda p: _cut_out_map(plant, p)[0] - p  # noqa: E731
     lo, hi = max(p_min, 0.0), p_max
-    from scipy.optimize import brentq  # imported here: scipy costs ~1 s to import
     p_star = brentq(g, lo, hi, xtol=1e-14, rtol=1e-15, maxiter=200)
     p_next, period, cut_in, open_dur, ev = _cut_out_map(plant, p_star)
     # Peak pressure: P rises while any valve is open and decays while all are closed, so the
