@@ -58,6 +58,11 @@ def hold(*arrays):
     pruner no longer pairs them with the entry's increfs: two atomic operations per array per
     call stay in the caller's loop, inlined or not. A use of every array at every exit keeps
     the decrefs in one place, where they are pruned. Measured (``benchmarks/refcounts.py``):
-    the streaming fold of a valve event, five arrays, 41 ns per event with them, 6 ns
-    without."""
+    the streaming fold of a valve event, five arrays, 38 ns per event with them, 5 to 8 ns
+    without.
+
+    It does not help where the callee calls a function that is not inlined (numba's calls
+    return an error status, and on that path the decrefs are missing, so the pruner keeps
+    the increfs): the hazard functions of the time and arclength clocks keep theirs
+    (``python benchmarks/refcounts.py --scan`` lists what is left)."""
     return

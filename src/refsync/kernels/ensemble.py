@@ -132,16 +132,16 @@ def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, A, B, alpha, cs, t0, sam
                     counts, sm_x, sm_v, sm_count):
     """Write the samples with t_from <= t0 + k dt < t_to (<= t_to if inclusive). Returns False
     (and writes nothing more) if the sample buffer fills."""
+    if sample_dt <= 0.0:
+        return True
     N = Tr.shape[0]
     cap = sm_x.shape[1]
-    room = True
-    while sample_dt > 0.0:
+    while True:
         tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
         if tau > t_to or (tau == t_to and not inclusive):
-            break
+            return True
         if sm_count[r] >= cap:
-            room = False
-            break
+            return False
         s = tau - t_from
         c = sm_count[r]
         for q in range(N):
@@ -150,8 +150,6 @@ def _record_samples(r, t_from, t_to, inclusive, Tr, Vr, A, B, alpha, cs, t0, sam
         sm_x[r, c, N] = m_pressure(A, B, alpha, s)
         sm_count[r] = c + 1
         counts[r, CNT_KSAMPLE] += 1
-    hold(Tr, Vr, cs, counts, sm_x, sm_v, sm_count)  # (callee.hold)
-    return room
 
 
 @callee(cache=True)
