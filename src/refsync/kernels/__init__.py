@@ -41,6 +41,13 @@ kernel and wrap its output arrays in result objects. Modules:
 ``summaries``
     Streaming reducers that fold the event buffers into fixed-size per-trajectory summaries
     (valve time integrals, episode peaks, dwell runs) as the simulation runs.
+``callee``
+    ``@callee``: numba's njit for helpers only compiled code calls (no CPython wrapper), and
+    ``hold(...)``, which keeps numba's reference counting out of a branching helper's
+    callers' loops.
+``refcounts``
+    A developer's check (no compiled code): the reference counting numba left in a compiled
+    function's IR (``tests/test_refcounts.py``, ``benchmarks/refcounts.py``).
 
 Conventions for packed arrays
 -----------------------------
