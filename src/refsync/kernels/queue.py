@@ -397,9 +397,13 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
             # The crossing found in an earlier mode is an excellent first guess in this one.
             if timec and eps[q] > 0.0:
                 Tcur[q] = Tq
+                # Represented only as far as this step can reach (s_thr and its tie
+                # tolerance: s_thr only decreases while valves are refined), not up to its own
+                # switching: at N = 1000 an event comes every 0.1 s and a valve stays seconds
+                # in its band, refined at every event (benchmarks/bench_cases.py).
                 sg, win_in[q], win_out[q], s_re = clock_candidate(
                     hz[q], q, lam[q], lev[q], CLOCK_TIME, Tcur, Vr, cs, Tl[q], -1.0, eps[q],
-                    Pinf, dP, alpha, INF)
+                    Pinf, dP, alpha, s_thr + tol_b if s_thr < INF else INF)
                 s_brk = min(s_brk, s_re)
             elif lin:
                 sg = open_cross_lin(Tq, k[q], g[q], f[q], Pn, Pinf, Lv[q], -1.0, 0.0)
