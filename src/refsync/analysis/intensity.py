@@ -68,7 +68,7 @@ from .. import __version__
 from .. import validation as v
 from ..errors import InputError
 from ..kernels.intensity import (dense_kernel, exact_generic_kernel, exact_intensity_kernel,
-                                 samples_intensity_kernel)
+                                 intensity_work, samples_intensity_kernel)
 from ..kernels.layout import case_table, manifold_array
 from ..kernels.threads import for_each_trajectory
 from ..model.parameters import CaseParameters, Plant
@@ -417,7 +417,7 @@ def _exact(result, plant, cx, cy, ex, ey, lo, hi, want_len, rtol, per_trajectory
 
         def one_trajectory(r, out=out, r0=r0):
             exact_intensity_kernel(r, r + 1, *common, out[r - r0:r - r0 + 1], outside, err,
-                                   n_generic)
+                                   n_generic, *intensity_work(init_v.shape[1], ex, ey))
 
         # One trajectory per call, on the kernel threads (kernels/threads.py); each call
         # writes only its trajectory's rows, so the grids do not depend on the threads.

@@ -606,6 +606,14 @@ def _segment_fast(Ax, Bx, rx, Cx, Ay, By, ry, Cy, alpha, s0, s1, ex, ey, want_le
     return o_len, o_time, err, n_bad
 
 
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, forceinline=True)
+def _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u):
+    """The projected speed at u of a segment in exponential form (see :func:`_farc`)."""
+    ea = math.exp(-alpha * u)
+    return math.sqrt((kx * math.exp(-rx * u) + cx_ * ea) ** 2 +
+                     (ky * math.exp(-ry * u) + cy_ * ea) ** 2)
+
+
 @helper
 def _farc(kx, rx, cx_, ky, ry, cy_, alpha, lo, hi, rtol, atol):
     """Adaptive composite Simpson-Richardson on [lo, hi] for a piece whose single-step
@@ -617,14 +625,15 @@ def _farc(kx, rx, cx_, ky, ry, cy_, alpha, lo, hi, rtol, atol):
         err = 0.0
         for q in range(m):
             u0 = lo + q * w
-            fv = np.empty(5)
-            for p in range(5):
-                u = u0 + 0.25 * w * p
-                ea = math.exp(-alpha * u)
-                fv[p] = math.sqrt((kx * math.exp(-rx * u) + cx_ * ea) ** 2 +
-                                  (ky * math.exp(-ry * u) + cy_ * ea) ** 2)
-            S1 = w / 6.0 * (fv[0] + 4.0 * fv[2] + fv[4])
-            S2 = w / 12.0 * (fv[0] + 4.0 * fv[1] + 2.0 * fv[2] + 4.0 * fv[3] + fv[4])
+            # (five scalars, not an array: an allocation per step, and np.empty of a literal
+            # size is one more compiled signature)
+            f0 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 0)
+            f1 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 1)
+            f2 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 2)
+            f3 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 3)
+            f4 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 4)
+            S1 = w / 6.0 * (f0 + 4.0 * f2 + f4)
+            S2 = w / 12.0 * (f0 + 4.0 * f1 + 2.0 * f2 + 4.0 * f3 + f4)
             tot += S2 + (S2 - S1) / 15.0
             err += abs(S2 - S1) / 15.0
         if err <= rtol * abs(tot) + atol or m >= 4096:
@@ -659,7 +668,7 @@ def _pinf(V, cases, alpha, beta):
 @njit(cache=True, no_cfunc_wrapper=True, nogil=True)
 def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, init_v, t0,
                            t_end, t_lo, t_hi, cx, cy, ex, ey, cases, manifold, want_len,
-                           rtol, atol, out, outside, err, n_generic):
+                           rtol, atol, out, outside, err, n_generic, work_f, work_i, work_v):
     """Per-trajectory grids out[r - r0, 0] (projected arc length, if want_len) and
     out[r - r0, 1] (time, s) for trajectories r0 <= r < r1; outside[r, :] the same outside.
 
@@ -671,18 +680,29 @@ def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, i
     are skipped and counted in n_generic[r], for :func:`exact_generic_kernel`. ``nogil``:
     the caller runs trajectories on several threads (:mod:`refsync.kernels.threads`; a
     ``prange`` loop here cost 2.6 s of cold compilation).
+
+    Work space, from the caller (:func:`intensity_work`; one set per concurrent call):
+    ``work_f`` float64 [2 (ex.size + ey.size) + 8 + N + 1], ``work_i`` int64
+    [2 (ex.size + ey.size) + 8], ``work_v`` int8 [N]. (Allocating them here compiled numba's
+    np.empty and array copy for three signatures: 0.4 CPU s of the first run.)
     """
     N = init_x.shape[1] - 1
     alpha = manifold[MANIFOLD_ALPHA]
     beta = manifold[MANIFOLD_BETA]
+    nbx = 2 * ex.shape[0] + 4
+    nby = 2 * ey.shape[0] + 4
+    bx = work_f[:nbx]
+    by = work_f[nbx:nbx + nby]
+    X0 = work_f[nbx + nby:nbx + nby + N + 1]
+    bxc = work_i[:nbx]
+    byc = work_i[nbx:nbx + nby]
+    V = work_v
     for rr in range(r1 - r0):
         r = r0 + rr
-        V = init_v[r].copy()
-        X0 = init_x[r].copy()
-        bx = np.empty(2 * ex.shape[0] + 4)
-        by = np.empty(2 * ey.shape[0] + 4)
-        bxc = np.empty(2 * ex.shape[0] + 4, dtype=np.int64)
-        byc = np.empty(2 * ey.shape[0] + 4, dtype=np.int64)
+        for c in range(N):
+            V[c] = init_v[r, c]
+        for c in range(N + 1):
+            X0[c] = init_x[r, c]
         grid = out[rr]
         for q in range(off[r + 1] - off[r] + 1):
             ta, tb = _segment_bounds(r, q, off, ev_t, ev_case, ev_valve, ev_x, X0, V, t0, t_end)
@@ -705,6 +725,13 @@ def exact_intensity_kernel(r0, r1, off, ev_t, ev_case, ev_valve, ev_x, init_x, i
             outside[r, 0] += o1
             outside[r, 1] += o2
             err[r] += e2
+
+
+def intensity_work(n_cases: int, ex, ey):
+    """The work arrays of one :func:`exact_intensity_kernel` call (numpy, not compiled)."""
+    nb = 2 * (ex.shape[0] + ey.shape[0]) + 8
+    return (np.empty(nb + n_cases + 1), np.empty(nb, dtype=np.int64),
+            np.empty(n_cases, dtype=np.int8))
 
 
 @njit(cache=True, no_cfunc_wrapper=True)
