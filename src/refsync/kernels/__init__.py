@@ -84,8 +84,9 @@ Compilation options (cold start: ``benchmarks/cold_start.py``, docs/performance.
   taking twelve 2-d arrays (one process, CPU time, numba 0.68). The kernels' entry points
   (called from Python threads) keep it.
 * Allocations: each ``np.empty``/``np.zeros``/``np.full`` signature (shape type, dtype) is a
-  compile of its own (about 0.05 CPU s); ``run_one_small`` takes its per-case work arrays as
-  rows of three blocks.
+  compile of its own (about 0.05 CPU s, and numba's allocation code 0.2 s more per
+  process): ``run_one_small`` and ``intensity.exact_intensity_kernel`` take their work
+  arrays from the caller (``small_work``, ``intensity_work``).
 * One set of argument types per callee: numba compiles a callee once per distinct argument
   types, and a constant is a type of its own (``Literal[int](0)``), also where a variable
   starts as a constant and becomes an int64 later (type inference types the calls with

@@ -392,12 +392,14 @@ def record_samples(r, t_now, step, inclusive, tc, Pinf, dP, alpha, times, cs, wo
 # division by zero would be a bug either way; the results are the same).
 @njit(cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
 def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
-                  counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold):
+                  counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold,
+                  work, memory, flags):
     """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is
     not read: no rack, no remedy). ``fold``: the streaming summaries' accumulators
     (:mod:`refsync.kernels.summaries`), into which each event is folded instead of recorded
     when ``options[OPT_FOLD]`` is set (P at the event, or its time without states), as in the
-    event-queue kernel."""
+    event-queue kernel. ``work``, ``memory``, ``flags``: work space from the caller
+    (:func:`small_work`; one set per concurrent call, its contents not read)."""
     t0 = times[RUN_T0]
     t_end = times[RUN_T_END]
     sample_dt = times[RUN_SAMPLE_DT]
@@ -416,10 +418,10 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     tc = 0.0                  # compensation: the clock is t_now + tc
     Pn = xr[N]
 
-    # The per-case work arrays are rows of three blocks: one allocation each, and numba types
-    # one allocation per kind of block instead of one per array (issue 12, item 3: each
-    # np.empty / np.zeros / np.full signature is a compile of its own, about 0.05 CPU s).
-    work = np.empty((W_ROWS, N))
+    # The per-case work arrays are rows of three blocks that the caller allocates
+    # (:func:`small_work`): each np.empty / np.zeros / np.full signature compiled here would
+    # be a compile of its own, about 0.05 CPU s, and the allocation's own code 0.2 s more
+    # (issue 12, item 3).
     Lv = work[W_LV]           # level of the active facet, degrees C
     Tref = work[W_TREF]       # open: temperature at t_now; closed: at tref (degrees C)
     tref = work[W_TREF_T]     # closed: time of the stored state, s (and cref: its compensation)
@@ -434,13 +436,11 @@ def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, cloc
     # openings of the paper preset, one flow evaluation more). The shift is log(A / A') / k -
     # log(d / d') / k, from three terms of the series of log(1 + x) where |x| < 1/64 (error
     # below x^4 / 4 / k: a guess within 1e-4 s), else from one log.
-    memory = np.empty((5, N, N))
     mem_s = memory[0]         # [q, other open valves]: crossing found then, s after it
     mem_A = memory[1]         # A = T0 - Tinf + g dP / (alpha - k) then (degrees C)
     mem_d = memory[2]         # d = L - Tinf then (degrees C)
     mem_iA = memory[3]        # 1 / A, 1 / d then
     mem_id = memory[4]
-    flags = np.empty((2, N), dtype=np.int8)
     fresh = flags[0]          # open: not looked at since its opening
     far = flags[1]            # |alpha - k| >= max(alpha, |k|) / 2
     rs = rng[r]
@@ -679,4 +679,12 @@ def run_ensemble_small(t_stop, times, options, cs, stages, control, x, valve, cl
     t_stop = float(t_stop)
     args = (t_stop, times, options, cs, stages, control, x, valve, clock_state, counts, noise,
             rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold)
-    for_each_trajectory(lambda r: run_one_small(r, *args), rows, threads)
+    N = valve.shape[1]
+    for_each_trajectory(lambda r: run_one_small(r, *args, *small_work(N)), rows, threads)
+
+
+def small_work(n_cases: int):
+    """The work space of one :func:`run_one_small` call (numpy, not compiled): ``work``
+    float64 [W_ROWS, N], ``memory`` float64 [5, N, N], ``flags`` int8 [2, N]."""
+    return (np.empty((W_ROWS, n_cases)), np.empty((5, n_cases, n_cases)),
+            np.empty((2, n_cases), dtype=np.int8))
