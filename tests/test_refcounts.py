@@ -87,26 +87,28 @@ def test_no_reference_counts_in_the_callers_loop(name):
         assert RC.refops(inner)["incref"] == 0, f"{name} increfs its arguments"
 
 
-@callee
-def _branchy(r, a, b, x):
-    """The pattern numba's pruner misses: a's and b's last uses differ between branches."""
+# The pattern numba's pruner misses: a's and b's last uses differ between branches; the
+# second copy ends with hold(a, b).
+_BRANCHY = """
+def branchy(r, a, b, x):
     if x > 0.5:
         a[r, 0] += 1.0
         if x > 0.7:
             b[r, 1] += 1
     else:
         a[r, 1] += 1.0
+    {last}
+"""
 
 
-@callee
-def _branchy_held(r, a, b, x):
-    if x > 0.5:
-        a[r, 0] += 1.0
-        if x > 0.7:
-            b[r, 1] += 1
-    else:
-        a[r, 1] += 1.0
-    hold(a, b)
+def _branchy_helper(last: str):
+    namespace = {"hold": hold}
+    exec(_BRANCHY.format(last=last), namespace)
+    return callee(namespace["branchy"])
+
+
+_branchy = _branchy_helper("return")
+_branchy_held = _branchy_helper("hold(a, b)")
 
 
 def test_the_check_finds_reference_counts_and_hold_removes_them():
