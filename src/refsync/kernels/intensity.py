@@ -626,7 +626,8 @@ def _farc(kx, rx, cx_, ky, ry, cy_, alpha, lo, hi, rtol, atol):
         for q in range(m):
             u0 = lo + q * w
             # (five scalars, not an array: an allocation per step, and np.empty of a literal
-            # size is one more compiled signature)
+            # size is one more compiled signature; u0 + 0.25 w p as the loop over p wrote it,
+            # so the nodes round as before)
             f0 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 0)
             f1 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 1)
             f2 = _fspeed(kx, rx, cx_, ky, ry, cy_, alpha, u0 + 0.25 * w * 2)
