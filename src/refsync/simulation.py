@@ -7,7 +7,6 @@ import sys
 import time
 
 import numpy as np
-import pandas as pd
 
 from . import __version__
 from . import validation as v
@@ -189,7 +188,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
              t0: float = 0.0, record_events: bool = True, record_states: bool = True,
              progress: bool | None = None, seed_offset: int = 0,
              stages=None, layout: str = "wide", summaries=None,
-             remedy: Remedy | None = None) -> SimulationResult:
+             remedy: Remedy | None = None, table: str = "pandas") -> SimulationResult:
     """Simulate ``n`` trajectories of the plant on [t0, t_end] seconds.
 
     Parameters
@@ -217,6 +216,10 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     remedy : a de-synchronizing remedy (:class:`refsync.model.remedies.Remedy`: ``dither``
         or ``lockout``), default none (bit-identical to the plant without one); exact method
         only. The event table keeps its columns: a dithered band shows in T at each switching.
+    table : ``pandas`` (default): ``events`` is a DataFrame; ``numpy``: a dict of the same
+        columns as numpy arrays, in the same order (rows sorted by trajectory, then jump), built
+        without importing pandas (0.35 to 0.5 s): the orbit and peak-level searches run about
+        20 short simulations and need only arrays, so a sweep never loads pandas.
 
     Returns
     -------
@@ -237,6 +240,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         if (t_end - t0) / sample_dt > 5e8 / n:
             v.fail("sample_dt", sample_dt, f">= {(t_end - t0) * n / 5e8:g} s for this horizon "
                    "and n (at most 5e8 samples in all)", "too small")
+    table = v.choice(table, "argument table", ("pandas", "numpy"))
     from .results import events as EV
     layout = EV.resolve_layout(layout, plant.n_cases,
                                rack=getattr(plant, "compressor", None) is not None)
@@ -409,10 +413,14 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
             raise SimulationError("the kernel stopped before t_end; this is a bug")
         _record_kernel_stats(use_queue, qstats, use_small, small_clock)
 
-        events = _events_frame(chunks, N, record_states, has_rack)
+        events = event_columns(chunks, N, record_states, has_rack)
+        if table == "pandas" or narrow:
+            events = _frame(events)
         if narrow:
             events = EV.add_switching_state(events, plant, init_x, init_v, t0,
                                             start_stages if has_rack else None)
+            if table == "numpy":
+                events = {c: events[c].to_numpy() for c in events.columns}
         samples = None
         if sdt > 0:
             samples = _samples_dataset(samples_x, samples_v, t0, sdt, n_samples)
@@ -454,15 +462,15 @@ def _eps_repr(eps):
     return float(eps[0]) if np.all(eps == eps[0]) else eps.tolist()
 
 
-def _events_frame(chunks, N, record_states, has_rack=False) -> pd.DataFrame:
+def event_columns(chunks, N, record_states, has_rack=False) -> dict:
+    """The event table's columns (name -> numpy array) from the kernel's buffers ``chunks``
+    (``(trajectory, t, ints, states)`` each), rows sorted by trajectory, then jump count."""
     cols = ["trajectory", "t", "j", "case", "valve"] + (["stages"] if has_rack else []) \
-        + [f"T_{i}" for i in range(1, N + 1)] + ["P"]
+        + ([f"T_{i}" for i in range(1, N + 1)] + ["P"] if record_states or not chunks else [])
     if not chunks:
-        df = pd.DataFrame({c: pd.Series(dtype="float64") for c in cols})
-        types = {"trajectory": "int64", "j": "int64", "case": "int32", "valve": "int8"}
-        if has_rack:
-            types["stages"] = "int32"
-        return df.astype(types)
+        types = {"trajectory": np.int64, "j": np.int64, "case": np.int32, "valve": np.int8,
+                 "stages": np.int32}
+        return {c: np.zeros(0, dtype=types.get(c, np.float64)) for c in cols}
     traj = np.concatenate([np.full(len(c[1]), c[0], dtype=np.int64) for c in chunks])
     ints = np.concatenate([c[2] for c in chunks])
     data = {
@@ -479,8 +487,22 @@ def _events_frame(chunks, N, record_states, has_rack=False) -> pd.DataFrame:
         for i in range(N):
             data[f"T_{i + 1}"] = x[:, i]
         data["P"] = x[:, N]
-    df = pd.DataFrame(data)
-    return df.sort_values(["trajectory", "j"], kind="stable").reset_index(drop=True)
+    # np.lexsort is stable: rows with equal keys keep the kernel's order, as a stable sort of
+    # the DataFrame by (trajectory, j) keeps them.
+    order = np.lexsort((data["j"], data["trajectory"]))
+    if (np.diff(order) == 1).all():
+        return data
+    return {k: x[order] for k, x in data.items()}
+
+
+def _frame(columns: dict):
+    """The event table as a DataFrame (a RangeIndex, the columns' dtypes)."""
+    import pandas as pd
+    return pd.DataFrame(columns)
+
+
+def _events_frame(chunks, N, record_states, has_rack=False):
+    return _frame(event_columns(chunks, N, record_states, has_rack))
 
 
 def _samples_dataset(x, valves, t0, sdt, n_samples):

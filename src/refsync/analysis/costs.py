@@ -51,12 +51,13 @@ independent), keys ``<name>``, ``<name>_ci_low``, ``<name>_ci_high``.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 from scipy.special import exprel
 
 from .. import validation as v
@@ -65,6 +66,9 @@ from ..noise.thickening import NoiseSpec
 from ..results.io import json_ready
 from .prevalence import CI_METHODS, confidence_interval
 from .roots import brentq
+
+if TYPE_CHECKING:  # pandas takes 0.35 to 0.5 s to import: loaded where a table is built
+    import pandas as pd
 
 
 BATCH = 256  # trajectories simulated at once (as refsync.analysis.prevalence)
@@ -505,6 +509,7 @@ def estimate_costs(plant: Plant, noise=None, n: int = 10, t_end: float = 1e5, se
                  for r in range(m)]
         prov = prov or dict(run.provenance)
     prov["n"] = n
+    import pandas as pd
     values = pd.DataFrame(rows, index=pd.RangeIndex(n, name="trajectory"))
     eps = noise.eps_array(plant)
     return CostsResult(

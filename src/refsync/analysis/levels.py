@@ -124,14 +124,16 @@ def alternating_cut_in(plant: Plant, period_s: float, periods: int = 12, skip: i
     steady single peak (bar) of the deterministic run from the staggered start (see the module
     docstring)."""
     from ..simulation import simulate
-    from .sync import cooling_episodes
-    run = simulate(plant, periods * period_s, [_staggered_start(plant)], progress=False)
-    ep = cooling_episodes(run.events, plant.n_cases, init_valves=run.init_valves)
-    ep = ep[ep["complete"] & (ep["start_s"] >= skip * period_s) & (ep["n_opened"] == 1)]
-    if len(ep) == 0:
+    from .sync import episode_columns
+    run = simulate(plant, periods * period_s, [_staggered_start(plant)], progress=False,
+                   table="numpy")
+    ep = episode_columns(run.events, plant.n_cases, init_valves=run.init_valves)
+    steady = ep["complete"].astype(bool) & (ep["start_s"] >= skip * period_s) \
+        & (ep["n_opened"] == 1)
+    if not steady.any():
         return plant.beta / plant.alpha, "fallback beta/alpha", float("nan"), float("nan")
-    return (float(np.mean(ep["P_start"])), "alternating run", float(np.mean(ep["peak_P"])),
-            float(np.max(ep["peak_P"])))
+    return (float(np.mean(ep["P_start"][steady])), "alternating run",
+            float(np.mean(ep["peak_P"][steady])), float(np.max(ep["peak_P"][steady])))
 
 
 def cluster_peak(plant: Plant, cases, p_in: float) -> float:
@@ -148,15 +150,15 @@ def cluster_peak(plant: Plant, cases, p_in: float) -> float:
     horizon = 10.0 * float(np.sum(1.0 / np.maximum(rates, 1e-6)))
     horizon = min(max(horizon, 1000.0), 1e7)
     run = simulate(sub, horizon, [[c.T_u for c in sub.cases] + [p_in]], valves=[1] * k,
-                   progress=False)
+                   progress=False, table="numpy")
     ev = run.events
-    closes = np.nonzero(ev["valve"].to_numpy() == 0)[0]
-    if len(closes) < k or (ev["valve"].to_numpy()[: closes[k - 1] + 1] == 1).any():
+    closes = np.nonzero(ev["valve"] == 0)[0]
+    if len(closes) < k or (ev["valve"][: closes[k - 1] + 1] == 1).any():
         raise SimulationError(f"{plant.name}: a case opened alone at T_u never reached T_l "
                               f"within {horizon:g} s (the open equilibrium lies above T_l)")
     last = closes[k - 1]
     # P is monotone between switchings, so its maximum is at p_in or at one of the closings.
-    return float(max(p_in, ev["P"].to_numpy()[: last + 1].max()))
+    return float(max(p_in, ev["P"][: last + 1].max()))
 
 
 def peak_levels(plant: Plant, orbit=None) -> PeakLevels:

@@ -108,28 +108,31 @@ def _periods(plant: Plant, state, valves=None, periods: int = 3):
     # An upper bound on one period: closed warming from T_l to T_u plus a generous open time.
     t_closed = max(np.log((cc.b / cc.a - cc.T_l) / (cc.b / cc.a - cc.T_u)) / cc.a for cc in plant.cases)
     horizon = periods * 4.0 * t_closed + 10.0 * (1.0 / plant.alpha + 1.0 / max(c.a + c.c, 1e-12))
-    run = simulate(plant, horizon, [state], valves=valves, progress=False)
-    return run.events
+    # Arrays, not a DataFrame: the orbit's ~20 runs then need no pandas (see simulate).
+    return simulate(plant, horizon, [state], valves=valves, progress=False,
+                    table="numpy").events
 
 
 def _cut_out_map(plant: Plant, p: float):
     """From the synchronized cut-out state with pressure p: (next cut-out pressure, period,
-    the cut-in state, the open duration, peak P, events of the period)."""
+    the cut-in state, the open duration, peak P, the times of the period's events)."""
     N = plant.n_cases
     Tl = plant.cases[0].T_l
     ev = _periods(plant, [Tl] * N + [p], periods=1.5)
-    closes = ev[ev["valve"] == 0]
+    t, valve = ev["t"], ev["valve"]
+    closes = np.nonzero(valve == 0)[0]
     if len(closes) < N:
         raise SimulationError("the synchronized start did not return to the cut-out: "
                               "the valves never close (open equilibrium above T_l)")
-    last = closes.iloc[N - 1]
-    if not np.allclose(closes["t"].iloc[:N], last["t"], rtol=0, atol=1e-9):
+    last = closes[N - 1]
+    if not np.allclose(t[closes[:N]], t[last], rtol=0, atol=1e-9):
         raise SimulationError("the cases did not stay synchronized from the diagonal")
-    opens = ev[ev["valve"] == 1]
-    t_in = float(opens["t"].iloc[0])
-    period = float(last["t"])
-    cut_in = opens.iloc[0][[f"T_{i}" for i in range(1, N + 1)] + ["P"]].to_numpy(float)
-    return float(last["P"]), period, cut_in, period - t_in, ev.iloc[: 2 * N]
+    first_open = np.nonzero(valve == 1)[0][0]
+    t_in = float(t[first_open])
+    period = float(t[last])
+    cut_in = np.array([ev[f"T_{i}"][first_open] for i in range(1, N + 1)]
+                      + [ev["P"][first_open]], dtype=float)
+    return float(ev["P"][last]), period, cut_in, period - t_in, t[: 2 * N]
 
 
 def find_orbit(plant: Plant, offset: float = 1e-4) -> OrbitResult:
@@ -174,17 +177,19 @@ def find_orbit(plant: Plant, offset: float = 1e-4) -> OrbitResult:
         cut_out_state=[float(c.T_l)] * N + [float(p_star)],
         cut_in_state=[float(x) for x in cut_in], peak_pressure=float(peak),
         open_duration_s=float(open_dur), jumps_per_period=jumps,
-        transitions_per_period=int(ev["t"].round(9).nunique()),
+        transitions_per_period=int(np.unique(np.round(ev, 9)).size),
         multiplier=float(mult), offset_multiplier=float(offset_mult),
         pressure_multiplier=float(pressure_mult), multiplier_error=float(err),
         stable=bool(abs(mult) + err < 1.0), method="diagonal", notes=notes)
 
 
 def opening_lags(events, n_cases: int, case: int = 2):
-    """Signed lag (s) between case ``case``'s and case 1's openings, one per period."""
-    opens = events[events["valve"] == 1]
-    t1 = opens[opens["case"] == 1]["t"].to_numpy()
-    tc = opens[opens["case"] == case]["t"].to_numpy()
+    """Signed lag (s) between case ``case``'s and case 1's openings, one per period
+    (``events`` a DataFrame or a dict of column arrays)."""
+    t, opens, which = np.asarray(events["t"]), np.asarray(events["valve"]) == 1, \
+        np.asarray(events["case"])
+    t1 = t[opens & (which == 1)]
+    tc = t[opens & (which == case)]
     k = min(len(t1), len(tc))
     return tc[:k] - t1[:k]
 

@@ -289,7 +289,8 @@ def _offset_multiplier(plant: Plant, p_star: float, period: float, offset: float
     c = plant.cases[0]
     state = [c.T_l] * plant.n_cases + [p_star]
     state[1] = c.T_l + offset
-    run = simulate(plant, 9.0 * period, [state], record_states=False, progress=False)
+    run = simulate(plant, 9.0 * period, [state], record_states=False, progress=False,
+                   table="numpy")
     lags = opening_lags(run.events, plant.n_cases, case=2)[:7]
     merged = np.nonzero(lags == 0.0)[0]
     lags = lags[: merged[0]] if len(merged) else lags
@@ -375,7 +376,7 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
                        threads=threads, seed_offset=seed_offset + lo, progress=False,
                        record_states=states,
                        summaries=SummarySpec(burn_in, levels if states else None, states)
-                       if streaming else None)
+                       if streaming else None, table="numpy" if streaming else "pandas")
         kernel += run.kernel_seconds
         if streaming:
             sm = run.summaries

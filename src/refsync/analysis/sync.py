@@ -71,12 +71,16 @@ and left out of the distributions.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 from ..errors import InputError
+
+if TYPE_CHECKING:  # pandas takes 0.35 to 0.5 s to import: loaded where a table is built
+    import pandas as pd
 
 # 4-point Gauss-Legendre rule on [-1, 1]: exact for polynomials of degree 7, so the error of
 # R averaged over a piece between openings is far below the reported precision.
@@ -86,30 +90,53 @@ EPISODE_COLUMNS = ["trajectory", "start_s", "end_s", "peak_P", "peak_t", "P_star
                    "n_opened", "n_open_max", "complete", "initial"]
 
 
-def _valve_step(events: pd.DataFrame) -> np.ndarray:
+def _col(events, name: str) -> np.ndarray:
+    """A column of an event table as a numpy array: of a DataFrame, or of a dict of arrays
+    (``simulate(..., table="numpy")``, which the orbit and level searches use without pandas)."""
+    return np.asarray(events[name])
+
+
+def _names(events) -> list[str]:
+    return list(events.columns) if hasattr(events, "columns") else list(events)
+
+
+def _n_rows(events) -> int:
+    if hasattr(events, "columns"):
+        return len(events)
+    return len(next(iter(events.values()))) if events else 0
+
+
+def _take(events, rows):
+    """The rows ``rows`` (a boolean mask or positions) of a DataFrame or a dict of arrays."""
+    if hasattr(events, "columns"):
+        return events.iloc[rows]
+    return {k: x[rows] for k, x in events.items()}
+
+
+def _valve_step(events) -> np.ndarray:
     """+1 for a valve opening, -1 for a closing, 0 for a compressor stage change (the rows
     with ``case = 0`` of a plant with a rack: they change no valve, but their P counts in
     the episode peaks, since P is monotone between any two events)."""
-    step = np.where(events["valve"].to_numpy() == 1, 1, -1).astype(np.int64)
-    step[events["case"].to_numpy() == 0] = 0
+    step = np.where(_col(events, "valve") == 1, 1, -1).astype(np.int64)
+    step[_col(events, "case") == 0] = 0
     return step
 
 
 def valve_rows(events: pd.DataFrame) -> pd.DataFrame:
     """The rows of valve switchings: rows with ``case == 0`` (compressor stage changes of a
     plant with a rack) are not valve events and are left out of every valve measure."""
-    if len(events) and "case" in events.columns and (events["case"].to_numpy() == 0).any():
-        return events[events["case"].to_numpy() != 0]
+    if _n_rows(events) and "case" in _names(events) and (_col(events, "case") == 0).any():
+        return _take(events, _col(events, "case") != 0)
     return events
 
 
 def _n_cases(events: pd.DataFrame, n_cases) -> int:
     if n_cases is not None:
         return int(n_cases)
-    cols = [c for c in events.columns if c.startswith("T_")]
+    cols = [c for c in _names(events) if c.startswith("T_")]
     if cols:
         return len(cols)
-    return int(events["case"].max()) if len(events) else 1
+    return int(_col(events, "case").max()) if _n_rows(events) else 1
 
 
 def _initial_valves(events: pd.DataFrame, n_traj: int, N: int, init_valves) -> np.ndarray:
@@ -119,24 +146,33 @@ def _initial_valves(events: pd.DataFrame, n_traj: int, N: int, init_valves) -> n
         d = np.atleast_2d(np.asarray(init_valves, dtype=np.int64))
         return np.broadcast_to(d, (n_traj, N)).copy()
     d = np.zeros((n_traj, N), dtype=np.int64)
-    if len(events):
-        first = valve_rows(events).drop_duplicates(["trajectory", "case"], keep="first")
-        tr = first["trajectory"].to_numpy()
+    if _n_rows(events):
+        rows = valve_rows(events)
+        tr, case = _col(rows, "trajectory").astype(np.int64), _col(rows, "case").astype(np.int64)
+        if not len(tr):
+            return d
+        # Each (trajectory, case)'s first row: np.unique gives the first position of each key.
+        first = np.unique(tr * (int(case.max()) + 1) + case, return_index=True)[1]
+        tr, case, valve = tr[first], case[first], _col(rows, "valve")[first]
         ok = tr < n_traj
-        d[tr[ok], first["case"].to_numpy()[ok] - 1] = 1 - first["valve"].to_numpy()[ok]
+        d[tr[ok], case[ok] - 1] = 1 - valve[ok]
     return d
 
 
 def _trajectory_count(events, n_trajectories) -> int:
     if n_trajectories is not None:
         return int(n_trajectories)
-    return int(events["trajectory"].max()) + 1 if len(events) else 1
+    return int(_col(events, "trajectory").max()) + 1 if _n_rows(events) else 1
 
 
 def _open_counts(events: pd.DataFrame, n_traj: int, N: int, init_valves):
     """Arrays of the sorted events and the number of open valves after each event."""
-    ev = events.sort_values(["trajectory", "j"], kind="stable") if len(events) else events
-    tr = ev["trajectory"].to_numpy(np.int64)
+    ev = events
+    if _n_rows(events):  # sorted by trajectory, then jump (np.lexsort is stable)
+        order = np.lexsort((_col(events, "j"), _col(events, "trajectory")))
+        if not (np.diff(order) == 1).all():
+            ev = _take(events, order)
+    tr = _col(ev, "trajectory").astype(np.int64)
     step = _valve_step(ev)
     d0 = _initial_valves(ev, n_traj, N, init_valves)
     n0 = d0.sum(axis=1)
@@ -161,7 +197,8 @@ def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
 
     Parameters
     ----------
-    events : the event table (needs ``P``: simulate with ``record_states=True``).
+    events : the event table (needs ``P``: simulate with ``record_states=True``); a DataFrame
+        or a dict of column arrays (``simulate(..., table="numpy")``).
     n_cases : number of cases N (default: from the ``T_i`` columns).
     n_trajectories : number of trajectories (default: from the table).
     init_valves : valves at t0, shape (N,) or (n, N); default inferred from the events.
@@ -175,22 +212,36 @@ def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
     progress at the end), ``peak_P`` (bar), ``peak_t`` (s), ``P_start`` (bar at the first
     opening), ``n_opened`` (openings in the episode), ``n_open_max`` (most valves open at
     once), ``complete`` (ended before the horizon), ``initial`` (in progress at t0).
+    :func:`episode_columns` gives the same columns as numpy arrays.
     """
+    import pandas as pd
+    columns = episode_columns(events, n_cases, n_trajectories=n_trajectories,
+                              init_valves=init_valves, t0=t0, init_P=init_P)
+    if not len(columns["trajectory"]):
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in EPISODE_COLUMNS})
+    return pd.DataFrame(columns)
+
+
+def episode_columns(events, n_cases: int | None = None, *, n_trajectories: int | None = None,
+                    init_valves=None, t0: float = 0.0, init_P=None) -> dict:
+    """:func:`cooling_episodes` as a dict of numpy arrays (the same columns; float64 and
+    empty where there are no events), without pandas."""
     N = _n_cases(events, n_cases)
     n_traj = _trajectory_count(events, n_trajectories)
-    if len(events) == 0:
-        return pd.DataFrame({c: pd.Series(dtype=float) for c in EPISODE_COLUMNS})
-    if "P" not in events.columns:
+    if _n_rows(events) == 0:
+        return {c: np.zeros(0) for c in EPISODE_COLUMNS}
+    if "P" not in _names(events):
         raise InputError("events: the table has no column 'P'; allowed: an event table with "
                          "the states (simulate with record_states=True)")
     ev, tr, n_open, n0, first = _open_counts(events, n_traj, N, init_valves)
     vstep = _valve_step(ev)
+    t = _col(ev, "t").astype(float)
+    P = _col(ev, "P").astype(float)
     if (vstep == 0).any():
         # Stage changes while every valve is closed lie outside the episodes.
         keep = ~((vstep == 0) & (n_open == 0))
-        ev, tr, n_open, first, vstep = ev[keep], tr[keep], n_open[keep], first[keep], vstep[keep]
-    t = ev["t"].to_numpy(float)
-    P = ev["P"].to_numpy(float)
+        t, P, tr, n_open, first, vstep = t[keep], P[keep], tr[keep], n_open[keep], \
+            first[keep], vstep[keep]
     opening = vstep == 1
     n_before = n_open - vstep
     # An episode starts at an opening made while all valves were closed, or at a trajectory's
@@ -208,7 +259,7 @@ def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
     at_peak = np.where(P == peak[seg], pos, len(t))
     peak_i = np.minimum.reduceat(at_peak, idx)
     complete = n_open[last] == 0
-    return pd.DataFrame({
+    return {
         "trajectory": tr[idx],
         "start_s": np.where(initial, t0, t[idx]),
         "end_s": np.where(complete, t[last], np.nan),
@@ -219,7 +270,7 @@ def cooling_episodes(events: pd.DataFrame, n_cases: int | None = None, *,
         "n_open_max": np.maximum.reduceat(n_open, idx),
         "complete": complete,
         "initial": initial,
-    })
+    }
 
 
 def classify_episodes(episodes: pd.DataFrame, levels) -> np.ndarray:
@@ -490,6 +541,7 @@ class ValveOccupancy:
 
     def to_pandas(self) -> pd.DataFrame:
         """Long table: ``trajectory``, ``k`` open valves, ``share`` measured, ``baseline``."""
+        import pandas as pd
         n, K = self.open_share.shape
         return pd.DataFrame({"trajectory": np.repeat(np.arange(n), K),
                              "k": np.tile(np.arange(K), n),

@@ -110,7 +110,7 @@ def command(plants, config_path, cases, epsilon, clocks, method, dt, n, t_end, b
         echo_json(result.to_list())
         return
     fixed = result.manifest["fixed"]
-    click.echo(f"refsync sweep: {len(result.tasks)} grid points, n = {fixed['n']} trajectories "
+    click.echo(f"refsync sweep: {len(result.rows)} grid points, n = {fixed['n']} trajectories "
                f"on [{fixed['burn_in']:g}, {fixed['t_end']:g}] s, metric {fixed['metric']}, "
                f"seed {fixed['seed']}")
     click.echo(f"  {'plant':<12} {'N':>5} {'eps':>8} {'clock':<10} {'f':>7}  95 % CI")

@@ -41,12 +41,16 @@ same as ``kernels/rack.py``).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 
 import numpy as np
-import pandas as pd
 
 from .. import validation as v
+
+if TYPE_CHECKING:  # pandas takes 0.35 to 0.5 s to import: loaded where a table is built
+    import pandas as pd
 
 LAYOUTS = ("auto", "wide", "narrow")
 WIDE_MAX_CASES = 16  # "auto" writes the wide layout up to this many cases

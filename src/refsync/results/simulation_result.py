@@ -1,14 +1,18 @@
 """The result of a simulation: switching events, optional samples, final states, provenance."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .io import atomic_path
+
+if TYPE_CHECKING:  # pandas takes 0.35 to 0.5 s to import: loaded where a table is built
+    import pandas as pd
 
 SUMMARY_MAX_CASES = 8  # the terminal summary lists each case's final temperature up to this N
 

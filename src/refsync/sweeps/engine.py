@@ -32,6 +32,8 @@ times); chunks are pure functions of their inputs, so a rerun gives the same num
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import contextlib
 import dataclasses
 import functools
@@ -49,12 +51,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from .. import __version__, interrupt
 from ..errors import InputError, RefsyncError, SimulationError
 from .grid import Chunk, SweepSpec, chunk_ranges, sweep_spec
 from .store import SweepStore, read_log
+
+if TYPE_CHECKING:  # pandas takes 0.35 to 0.5 s to import: loaded where a table is built
+    import pandas as pd
 
 DWELL_ARRAYS = ("sync_s", "desync_s", "sync_peaks", "desync_peaks", "censored_sync_s",
                 "censored_desync_s")
@@ -221,6 +225,7 @@ def _combine_cost_chunks(parts: list[dict], metric: str, ci: str) -> dict:
     parts = sorted(parts, key=lambda p: p["start"])
     values = np.concatenate([np.asarray(p["per_trajectory"]["value"], dtype=float)
                              for p in parts])
+    import pandas as pd
     s = summarize(pd.DataFrame({metric: values}), ci, CONFIDENCE, parts[0]["seed"])
     none, count = np.zeros(0), np.zeros(0, dtype=np.int64)
     dwell = DwellTimes(sync_s=none, desync_s=none, sync_peaks=count, desync_peaks=count,
@@ -244,7 +249,10 @@ class SweepResult:
         ``epsilon`` (degrees C), ``clock``; ``f``, ``ci_low``, ``ci_high`` (95 % across
         trajectories, by the sweep's ``ci`` method), ``n``, ``n_valid``, ``n_peaks``,
         ``task_seed``, ``complete`` and
-        the dwell-time summaries (s) as ``dwell_<name>`` columns.
+        the dwell-time summaries (s) as ``dwell_<name>`` columns. Built from ``rows`` when
+        first read: a sweep that only writes its store and prints its summary never imports
+        pandas (0.35 to 0.5 s).
+    rows : the same, one dict per task.
     values : ``task_id -> per-trajectory values`` (the sample f and its CI come from).
     dwell_times : ``task_id -> DwellTimes`` (the dwell-time samples, s).
     manifest : the store's fingerprint (fixed parameters, grid, plant parameters).
@@ -252,7 +260,7 @@ class SweepResult:
     computed, reused : chunks computed by this run, and chunks found complete in the store.
     """
 
-    tasks: pd.DataFrame
+    rows: list
     values: dict
     dwell_times: dict
     manifest: dict
@@ -261,6 +269,32 @@ class SweepResult:
     reused: int = 0
     seconds: float = 0.0
     dwell: dict = field(default_factory=dict)
+    _tasks: object = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def tasks(self) -> pd.DataFrame:
+        if self._tasks is None:
+            import pandas as pd
+            df = pd.DataFrame(self.rows)
+            for col in [c for c in df.columns if c.startswith("dwell_")]:
+                df[col] = df[col].astype(float)
+            self._tasks = df
+        return self._tasks
+
+    def columns(self) -> dict:
+        """The columns of :attr:`tasks` as numpy arrays (the same names, order and dtypes),
+        built from ``rows`` without pandas."""
+        names = list(dict.fromkeys(k for r in self.rows for k in r))
+        out = {}
+        for name in names:
+            vals = [r.get(name, np.nan) for r in self.rows]
+            if name.startswith("dwell_"):
+                out[name] = np.array([np.nan if x is None else x for x in vals], dtype=float)
+            elif all(isinstance(x, str) for x in vals):
+                out[name] = np.array(vals, dtype=object)
+            else:
+                out[name] = np.array(vals)
+        return out
 
     def to_pandas(self) -> pd.DataFrame:
         return self.tasks.copy()
@@ -287,7 +321,7 @@ class SweepResult:
         """One JSON-ready dict per task: coordinates, f, ci_low, ci_high, dwell summaries."""
         fixed = self.manifest["fixed"]
         out = []
-        for _, r in self.tasks.iterrows():
+        for r in self.rows:
             out.append({
                 "task_id": r["task_id"], "plant": r["plant"], "cases": int(r["cases"]),
                 "epsilon": float(r["epsilon"]), "clock": r["clock"], "metric": fixed["metric"],
@@ -314,21 +348,20 @@ class SweepResult:
         through it dask's scheduler lookup, which imports distributed: 0.6 s at the end of
         a run, docs/performance.md)."""
         from .store import netcdf_layout
-        df = self.tasks.reset_index(drop=True)
+        columns = self.columns()
         n = int(self.manifest["fixed"]["n"])
         variables = []
-        for name in df.columns:
-            col = df[name]
+        for name, col in columns.items():
             if name in ("plant", "clock", "task_id"):
-                arr = col.to_numpy().astype(str)
+                arr = col.astype(str)
             elif name == "complete":
-                arr = col.to_numpy().astype(np.int8)
+                arr = col.astype(np.int8)
             else:
-                arr = col.to_numpy()
+                arr = col
             variables.append((name, ("task",), arr))
-        variables.append(("task", ("task",), np.arange(len(df))))
-        vals = np.full((len(df), n), np.nan)
-        for i, tid in enumerate(df["task_id"]):
+        variables.append(("task", ("task",), np.arange(len(self.rows))))
+        vals = np.full((len(self.rows), n), np.nan)
+        for i, tid in enumerate(columns["task_id"]):
             if tid in self.values:
                 vals[i] = self.values[tid]
         variables.append(("value", ("task", "trajectory"), vals))
@@ -386,10 +419,7 @@ def _result_from_store(store_path: Path, manifest: dict, tasks: list[dict], read
             dwells[t["task_id"]] = c["dwell_times"]
             dwell_dicts[t["task_id"]] = c["dwell"]
         rows.append(row)
-    df = pd.DataFrame(rows)
-    for col in [c for c in df.columns if c.startswith("dwell_")]:
-        df[col] = df[col].astype(float)
-    return SweepResult(tasks=df, values=values, dwell_times=dwells, manifest=manifest,
+    return SweepResult(rows=rows, values=values, dwell_times=dwells, manifest=manifest,
                        store=Path(store_path), dwell=dwell_dicts)
 
 
@@ -565,7 +595,7 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
         result = _result_from_store(st.path, st.manifest, task_rows, read)
         result.computed, result.reused = computed, n_chunks - n_todo
         result.seconds = time.perf_counter() - started
-        if {t["task_id"] for t in st.manifest["tasks"]} == set(result.tasks["task_id"]):
+        if {t["task_id"] for t in st.manifest["tasks"]} == {r["task_id"] for r in result.rows}:
             st.write_summary(result.summary_layout() or result.summary_dataset())
         return result
     return run_tasks(spec, store=store, runner=run_chunk, job=_job, finish=finish,
