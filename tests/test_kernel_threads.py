@@ -74,3 +74,18 @@ def test_the_variants_stubs_raise_if_reached(monkeypatch):
     plant = refsync.preset("paper")
     with pytest.raises(AssertionError, match=Q.LEFT_OUT):
         _queue_run(plant, refsync.NoiseSpec(0.1, clock="time"), monkeypatch, True)
+
+
+@pytest.mark.parametrize("n,threads", [(1, 2), (2, 2), (7, 2), (1000, 2), (10, 3), (97, 16)])
+def test_threads_take_rows_far_apart(n, threads):
+    """Every row once, and the rows the threads take together (consecutive items) lie
+    n / threads apart, not next to each other (false sharing, kernels/threads.py)."""
+    from refsync.kernels.threads import _spread
+    rows = list(range(100, 100 + n))
+    order = _spread(rows, threads)
+    assert sorted(order) == rows
+    part = -(-n // threads)
+    # While every part still has rows, each round of `threads` items takes one from each.
+    for j in range(max(0, n - (threads - 1) * part)):
+        assert order[j * threads:(j + 1) * threads] == [100 + j + i * part
+                                                      for i in range(threads)]

@@ -9,7 +9,8 @@ per-trajectory kernels are compiled with ``nogil=True`` and called once per traj
 ``threads`` Python threads (the calling thread is one of them), each taking the next
 trajectory not yet taken. A trajectory owns its rows of every array (state, counters, random
 stream, buffers), so the results do not depend on the number of threads or on which thread
-ran which trajectory.
+ran which trajectory. The threads take the trajectories in an order that keeps the rows
+they write at the same time far apart in memory (:func:`_spread`).
 
 The number of threads is numba's (``numba.set_num_threads``, as set by
 :func:`refsync.simulation.set_threads`; all cores by default), so ``--threads`` keeps its
@@ -62,6 +63,22 @@ def release_pool() -> bool:
         return not others
 
 
+def _spread(rows: list, threads: int) -> list:
+    """``rows`` in the order the threads take them: ``threads`` consecutive items come from
+    parts of the list ``len(rows) / threads`` apart.
+
+    Why: the threads run trajectories taken one after the other at the same time, and a
+    trajectory writes its rows of the shared arrays at every event (its random stream,
+    32 bytes a row; its counters, 40 bytes). Taken in order, trajectories r and r + 1 shared
+    cache lines, which the two cores then passed back and forth at every write (false
+    sharing): on 2 cores the paper preset ran slower on two threads than on one (3.4 against
+    3.0 s for 1000 trajectories over 1e6 s; 1.5 s on two threads in this order,
+    docs/performance.md)."""
+    n = len(rows)
+    part = -(-n // threads)
+    return [rows[i * part + j] for j in range(part) for i in range(threads) if i * part + j < n]
+
+
 def for_each_trajectory(run_one, rows, threads: int | None = None) -> None:
     """Call ``run_one(r)`` for every trajectory index r in ``rows`` (ints), on ``threads``
     threads (default :func:`kernel_threads`). ``run_one`` should spend its time in a
@@ -74,7 +91,7 @@ def for_each_trajectory(run_one, rows, threads: int | None = None) -> None:
         for r in rows:
             run_one(r)
         return
-    taken = iter(rows)
+    taken = iter(_spread(rows, threads))
     lock = threading.Lock()
     stop = threading.Event()
 
