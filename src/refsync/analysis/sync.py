@@ -434,8 +434,13 @@ class DwellTimes:
                            ("desync", self.desync_s, self.censored_desync_s)):
             have = len(x) > 0
             out[f"{name}_mean_s"] = float(np.mean(x)) if have else float("nan")
-            out[f"{name}_median_s"] = float(np.median(x)) if have else float("nan")
-            out[f"{name}_p90_s"] = float(np.percentile(x, 90)) if have else float("nan")
+            # One copy, partitioned in place by both (the order statistics, hence the values,
+            # are those of x): a sweep's summary sorts millions of dwell times.
+            work = np.array(x, dtype=float)
+            out[f"{name}_median_s"] = float(np.median(work, overwrite_input=True)) if have \
+                else float("nan")
+            out[f"{name}_p90_s"] = float(np.percentile(work, 90, overwrite_input=True)) \
+                if have else float("nan")
             out[f"{name}_max_s"] = float(np.max(x)) if have else float("nan")
             out[f"n_{name}_episodes"] = int(len(x))
             out[f"n_{name}_censored"] = int(len(c))
