@@ -104,3 +104,19 @@ print(json.dumps({{"pandas": "pandas" in sys.modules, "result": json.loads(out.o
     strip = lambda rows: [{k: x for k, x in r.items() if k != "seconds"} for r in rows]  # noqa: E731
     assert strip(got["result"]) == strip(with_pandas["result"])
     assert all(r["f"] is not None for r in got["result"])
+
+
+def test_result_methods_take_either_table(tmp_path):
+    import pandas as pd
+    plant = refsync.preset("paper")
+    init = refsync.analysis.sync.spread_start(plant)
+    kw = dict(noise=NoiseSpec(epsilon=0.1), n=2, seed=3, progress=False)
+    frame = simulate(plant, 3000.0, [init], **kw)
+    arrays = simulate(plant, 3000.0, [init], table="numpy", **kw)
+    assert isinstance(arrays.events, dict)
+    pd.testing.assert_frame_equal(arrays.events_frame(), frame.events)
+    pd.testing.assert_frame_equal(arrays.trajectory_events(1), frame.trajectory_events(1))
+    assert arrays.summary() == frame.summary()
+    np.testing.assert_array_equal(arrays.state_at(1, 1234.5)[0], frame.state_at(1, 1234.5)[0])
+    a, b = arrays.to_parquet(tmp_path / "a.parquet"), frame.to_parquet(tmp_path / "b.parquet")
+    pd.testing.assert_frame_equal(pd.read_parquet(a), pd.read_parquet(b))

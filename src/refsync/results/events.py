@@ -316,7 +316,7 @@ def state_at(result, trajectory: int, t: float, plant=None):
     t0, t_end = float(p.get("t0", 0.0)), float(p.get("t_end", math.inf))
     t = v.in_range(t, "argument t", t0, t_end)
     coef = _Coefficients(plant if plant is not None else p["plant"])
-    ev = result.events
+    ev = result.events_frame()
     ev = ev[ev["trajectory"].to_numpy() == trajectory]
     ev = ev[ev["t"].to_numpy(float) <= t]
     narrow = layout_of(ev) == "narrow"

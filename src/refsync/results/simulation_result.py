@@ -23,7 +23,9 @@ class SimulationResult:
 
     Attributes
     ----------
-    events : DataFrame, one row per switching: ``trajectory`` (0-based run index), ``t`` (s),
+    events : DataFrame (a dict of its columns as numpy arrays with ``simulate(...,
+        table="numpy")``; :meth:`events_frame` gives the DataFrame either way), one row per
+        switching: ``trajectory`` (0-based run index), ``t`` (s),
         ``j`` (jump count after the switching), ``case`` (1-based), ``valve`` (the case's new
         delta), ``T_1`` ... ``T_N`` (degrees C) and ``P`` (bar) at the switching; in the
         ``narrow`` layout ``T`` (the switching case's temperature) replaces ``T_1 .. T_N``
@@ -73,14 +75,23 @@ class SimulationResult:
         from .events import state_at
         return state_at(self, trajectory, t)
 
+    def events_frame(self) -> pd.DataFrame:
+        """``events`` as a DataFrame (a run with ``simulate(..., table="numpy")`` holds a dict
+        of numpy arrays, converted here)."""
+        if isinstance(self.events, dict):
+            import pandas as pd
+            return pd.DataFrame(self.events)
+        return self.events
+
     def trajectory_events(self, r: int) -> pd.DataFrame:
-        return self.events[self.events["trajectory"] == r]
+        ev = self.events_frame()
+        return ev[ev["trajectory"] == r]
 
     def to_parquet(self, path) -> Path:
         """Write the events with the provenance in the file's key-value metadata (atomically)."""
         import pyarrow as pa
         import pyarrow.parquet as pq
-        table = pa.Table.from_pandas(self.events, preserve_index=False)
+        table = pa.Table.from_pandas(self.events_frame(), preserve_index=False)
         meta = dict(table.schema.metadata or {})
         meta[b"refsync"] = json.dumps(self.provenance, default=float).encode()
         table = table.replace_schema_metadata(meta)
@@ -107,8 +118,8 @@ class SimulationResult:
                  f"seed={p.get('seed')}",
                  f"  {self.n_events} switchings ({self.n_events / max(self.n_trajectories, 1):.1f} "
                  f"per trajectory), kernel {self.kernel_seconds:.3f} s"]
-        if len(self.events):
-            ev = self.events
+        ev = self.events_frame()
+        if len(ev):
             if "stages" in ev:
                 rack = ev[ev["case"] == 0]
                 starts = int((rack["valve"] == 1).sum())
