@@ -124,8 +124,7 @@ def test_compiled_ahead_are_the_signatures_reproduce_runs():
         C.compile_child(plant, refsync.NoiseSpec(epsilon=cfg.epsilon, clock=cfg.clock))
         ahead = signatures()
         for name in ("small.run_one_small", "intensity.exact_intensity_kernel",
-                     "intensity.samples_intensity_kernel", "intensity.dense_kernel",
-                     "summaries.finish_window"):
+                     "intensity.samples_intensity_kernel", "intensity.dense_kernel"):
             assert ahead[name], name
         reproduce_figure4(cfg)
         after = signatures()

@@ -257,3 +257,32 @@ def test_bad_input_is_named():
     run = simulate(plant, 1e3, S.spread_start(plant), progress=False, summaries=SummarySpec())
     with pytest.raises(refsync.errors.InputError, match="metric"):
         run.summaries.metric("phase")
+
+
+def test_window_close_is_the_kernel_loop():
+    """refsync.summaries.finish_window (numpy) closes the integrals as the compiled loop it
+    replaced did, float for float: per trajectory, the open-valve count's last interval and
+    each open valve's, clipped to the window."""
+    from refsync.kernels import summaries as KS
+    from refsync.summaries import finish_window
+    rng = np.random.default_rng(5)
+    n, N = 7, 3
+    lo, t_end = 2.5, 40.0
+    par = np.zeros(KS.FP_COLS)
+    par[KS.FP_LO], par[KS.FP_T_END] = lo, t_end
+    acc_f = rng.uniform(0.0, 39.0, (n, KS.AF_COLS + 3 * N + 1))
+    acc_i = np.zeros((n, KS.AI_COLS + N), dtype=np.int64)
+    acc_i[:, KS.AI_COLS:] = rng.integers(0, 2, (n, N))
+    acc_i[:, KS.AI_N_OPEN] = acc_i[:, KS.AI_COLS:].sum(axis=1)
+    expect, before = acc_f.copy(), acc_f.copy()
+    for r in range(n):  # the compiled loop, in Python
+        clip = lambda x: min(max(x, lo), t_end)  # noqa: E731
+        expect[r, KS.AF_COLS + 2 * N + acc_i[r, KS.AI_N_OPEN]] += t_end - clip(expect[r, KS.AF_LAST_T])
+        expect[r, KS.AF_LAST_T] = t_end
+        for i in range(N):
+            if acc_i[r, KS.AI_COLS + i] == 1:
+                expect[r, KS.AF_COLS + N + i] += t_end - clip(expect[r, KS.AF_COLS + i])
+                expect[r, KS.AF_COLS + i] = t_end
+    finish_window((par, acc_f, acc_i, np.zeros((n, 1)), np.zeros((n, 1, KS.RI_COLS), np.int64)))
+    assert (acc_f == expect).all()
+    assert (acc_f != before).sum() >= n + 1  # every count interval and some valve's closed

@@ -413,7 +413,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
             raise SimulationError("the kernel stopped before t_end; this is a bug")
         _record_kernel_stats(use_queue, qstats, use_small, small_clock)
 
-        events = event_columns(chunks, N, record_states, has_rack)
+        events = _event_columns(chunks, N, record_states, has_rack)
         if table == "pandas" or narrow:
             events = _frame(events)
         if narrow:
@@ -462,7 +462,7 @@ def _eps_repr(eps):
     return float(eps[0]) if np.all(eps == eps[0]) else eps.tolist()
 
 
-def event_columns(chunks, N, record_states, has_rack=False) -> dict:
+def _event_columns(chunks, N, record_states, has_rack=False) -> dict:
     """The event table's columns (name -> numpy array) from the kernel's buffers ``chunks``
     (``(trajectory, t, ints, states)`` each), rows sorted by trajectory, then jump count."""
     cols = ["trajectory", "t", "j", "case", "valve"] + (["stages"] if has_rack else []) \
@@ -502,7 +502,7 @@ def _frame(columns: dict):
 
 
 def _events_frame(chunks, N, record_states, has_rack=False):
-    return _frame(event_columns(chunks, N, record_states, has_rack))
+    return _frame(_event_columns(chunks, N, record_states, has_rack))
 
 
 def _samples_dataset(x, valves, t0, sdt, n_samples):

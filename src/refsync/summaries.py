@@ -210,7 +210,7 @@ class StreamingSummaries:
 
     def finish(self) -> TrajectorySummaries:
         KS, N = self.KS, self.N
-        KS.finish_window(self.fold)
+        finish_window(self.fold)
         self.flush_runs()
         if self._runs:
             tr = np.concatenate([p[0] for p in self._runs]).astype(np.int64)
@@ -238,6 +238,30 @@ class StreamingSummaries:
             peak_sum=af[:, KS.AF_PEAK_SUM].copy(),
             peak_max=af[:, KS.AF_PEAK_MAX].copy(), runs=runs,
             classified=self.classify)
+
+
+def finish_window(fold) -> None:
+    """Close the time integrals of the accumulators ``fold`` at the window's end: the last
+    interval of the open-valve count and of each open valve (numpy, once per run: compiled,
+    this was 0.6 CPU s of a cold start for a few array operations; the same floats, element
+    by element, as the kernels' per-event updates, ``tests/test_summaries.py``)."""
+    from .kernels import summaries as KS
+    par, acc_f, acc_i = fold[0], fold[1], fold[2]
+    lo, t_end = par[KS.FP_LO], par[KS.FP_T_END]
+    n, N = acc_i.shape[0], acc_i.shape[1] - KS.AI_COLS
+    if n == 0:
+        return
+    clip = lambda x: np.minimum(np.maximum(x, lo), t_end)  # noqa: E731  (the kernels' _clip)
+    ce = min(max(t_end, lo), t_end)
+    rows = np.arange(n)
+    count_col = KS.AF_COLS + 2 * N + acc_i[:, KS.AI_N_OPEN]
+    acc_f[rows, count_col] += ce - clip(acc_f[:, KS.AF_LAST_T])
+    acc_f[:, KS.AF_LAST_T] = t_end
+    last = acc_f[:, KS.AF_COLS:KS.AF_COLS + N]          # each valve's last switching (a view)
+    open_time = acc_f[:, KS.AF_COLS + N:KS.AF_COLS + 2 * N]
+    is_open = acc_i[:, KS.AI_COLS:] == 1
+    open_time[is_open] += ce - clip(last[is_open])
+    last[is_open] = t_end
 
 
 def empty_fold(N: int):

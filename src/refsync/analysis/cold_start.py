@@ -6,8 +6,7 @@ other; compilation holds the GIL (threads do not help), so on a machine with two
 them idles while the Quickstart compiles. The simulation kernel
 (:func:`refsync.kernels.small.run_one_small` with its callees, the noise's first draws) is
 needed first and costs the most; the curve-intensity kernels
-(:mod:`refsync.kernels.intensity`) and the summaries' window close come later and do not
-depend on it. So :func:`overlapped` forks a child process
+(:mod:`refsync.kernels.intensity`) come later and do not depend on it. So :func:`overlapped` forks a child process
 that compiles the simulation kernels by a one-second simulation of the same kind
 (:func:`compile_child`; numba writes them to its cache), while this process compiles the
 small-N kernel's crossing fallbacks (:func:`compile_crossing_fallback`: numba loads a callee
@@ -15,8 +14,9 @@ another process has cached while it types the caller; the child first compiles t
 evaluation of a trajectory, :data:`CHILD_LEAD`, so that they are there in time) and the exact
 intensity kernel on a small synthetic run (:func:`compile_intensity`: the same functions, the
 same argument types), and imports the plotting modules last (:func:`compile_here`). The
-summaries' window close and the sample-counting intensity, needed only after the first
-simulations, go to whichever process is free first (:data:`SHARED_UNITS`, :class:`Claims`).
+dense evaluation of a trajectory and the sample-counting intensity, needed only after the
+first simulations, go to whichever process is free first (:data:`SHARED_UNITS`,
+:class:`Claims`).
 :meth:`ColdStart.wait` then waits for the child, and the first simulation here (the orbit's)
 loads the kernels from the cache. The two processes compile a few small flow helpers both
 (``kernels/flows.py``), with the same signatures: they write the same cache entries.
@@ -112,19 +112,12 @@ def _compile_samples_intensity(plant) -> None:
     compile_intensity(plant, estimators=("samples",))
 
 
-def _compile_window(plant) -> None:
-    from ..kernels import summaries as KS
-    from ..summaries import empty_fold
-    KS.finish_window(empty_fold(plant.n_cases))
-
-
 # What either process may compile, needed only after the first simulations (the dense
-# evaluation of a trajectory, the summaries' window close, the sample-counting intensity).
+# evaluation of a trajectory, the sample-counting intensity).
 # The child starts with the first
 # (CHILD_LEAD, below) and takes the rest after the simulation; this process takes them from
 # the end after the intensity, so whichever is free first works on.
-SHARED_UNITS = {"dense_kernel": _compile_dense, "finish_window": _compile_window,
-                "samples_intensity": _compile_samples_intensity}
+SHARED_UNITS = {"dense_kernel": _compile_dense, "samples_intensity": _compile_samples_intensity}
 # What the child compiles before the simulation: the time this process needs to have the
 # small-N kernel's crossing fallbacks in the cache before the child's compile reaches them
 # (compile_crossing_fallback). Measured with numba's compile events in a cold run: with the
@@ -146,8 +139,8 @@ def compile_shared(plant, claims: Claims | None, reverse: bool = False, only=Non
 def compile_child(plant, noise, claims: Claims | None = None) -> None:
     """What the forked child compiles: the :data:`CHILD_LEAD` units, :func:`compile_simulation`,
     then the other shared units it claims (:func:`compile_shared`: the dense evaluation of a
-    trajectory and the summaries' window close, which the main process needs only after its
-    first simulations)."""
+    trajectory and the sample-counting intensity, which the main process needs only after
+    its first simulations)."""
     compile_shared(plant, claims, only=CHILD_LEAD)
     compile_simulation(plant, noise)
     compile_shared(plant, claims)

@@ -199,23 +199,3 @@ def reduce_events(ev_real, ev_int, ev_count, use_p, fold):
             t = ev_real[r, e, EV_T]
             p = ev_real[r, e, 1 + N] if use_p else t
             _fold_buffered(r, t, ev_int[r, e, EVI_CASE], ev_int[r, e, EVI_VALVE], p, fold)
-
-
-@njit(cache=True, no_cfunc_wrapper=True)
-def finish_window(fold):
-    """Close the time integrals at the window's end: the last interval of the open-valve
-    count and of each open valve."""
-    fold_par, acc_f, acc_i, run_f, run_i = fold
-    lo = fold_par[FP_LO]
-    t_end = fold_par[FP_T_END]
-    n = acc_i.shape[0]
-    N = acc_i.shape[1] - AI_COLS
-    ce = _clip(t_end, lo, t_end)
-    for r in range(n):
-        acc_f[r, AF_COLS + 2 * N + acc_i[r, AI_N_OPEN]] += ce - _clip(acc_f[r, AF_LAST_T], lo,
-                                                                       t_end)
-        acc_f[r, AF_LAST_T] = t_end
-        for i in range(N):
-            if acc_i[r, AI_COLS + i] == 1:
-                acc_f[r, AF_COLS + N + i] += ce - _clip(acc_f[r, AF_COLS + i], lo, t_end)
-                acc_f[r, AF_COLS + i] = t_end
