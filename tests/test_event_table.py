@@ -120,3 +120,25 @@ def test_result_methods_take_either_table(tmp_path):
     np.testing.assert_array_equal(arrays.state_at(1, 1234.5)[0], frame.state_at(1, 1234.5)[0])
     a, b = arrays.to_parquet(tmp_path / "a.parquet"), frame.to_parquet(tmp_path / "b.parquet")
     pd.testing.assert_frame_equal(pd.read_parquet(a), pd.read_parquet(b))
+
+
+def test_sweep_columns_are_the_task_table():
+    """SweepResult.columns() (what summary.nc is written from, without pandas) holds the
+    columns of SweepResult.tasks: names, order, dtypes and values, with an incomplete task
+    (NaN, no dwell keys) among complete ones."""
+    from pathlib import Path
+    from refsync.sweeps.engine import SweepResult
+    done = {"task_id": "a", "plant": "paper", "cases": 2, "epsilon": 0.1, "clock": "time",
+            "task_seed": 7, "n": 4, "f": 0.5, "ci_low": 0.25, "ci_high": 0.75, "n_valid": 4,
+            "n_peaks": 9, "complete": True, "seconds": 1.5, "dwell_sync_mean_s": 3.0,
+            "dwell_n_sync_episodes": 2}
+    todo = {"task_id": "b", "plant": "paper", "cases": 2, "epsilon": 0.2, "clock": "time",
+            "task_seed": 7, "n": 4, "f": np.nan, "ci_low": np.nan, "ci_high": np.nan,
+            "n_valid": 0, "n_peaks": 0, "complete": False, "seconds": np.nan}
+    res = SweepResult(rows=[done, todo, dict(done, task_id="c", epsilon=0.3)], values={},
+                      dwell_times={}, manifest={}, store=Path("."))
+    columns, table = res.columns(), res.tasks
+    assert list(columns) == list(table.columns)
+    for name, col in columns.items():
+        assert col.dtype == table[name].to_numpy().dtype, name
+        np.testing.assert_array_equal(col, table[name].to_numpy(), err_msg=name)
