@@ -131,21 +131,27 @@ def test_samples_tiny_buffers_and_chunks(monkeypatch):
 
 
 def test_counting_only_and_states_off(monkeypatch):
-    """Events counted but not recorded, and events without states: the same jumps and final
-    states as the recorded run."""
+    """Events counted but not recorded (as ``refsync bench`` runs), events without states,
+    and events folded into the streaming summaries (as a sweep chunk runs): the same
+    trajectories as the recorded run, to the bit. A case switching at its own crossing is
+    at its level by construction in every path (before issue 12's eighth session the
+    recording and folding paths evaluated the flow there instead: the same to ~1e-15, not
+    bitwise, and a flow evaluation more per event for the fold)."""
+    from refsync.summaries import SummarySpec
     plant = refsync.preset("paper")
     init = [spread_start(plant)]
     full = run(plant, 5e4, init, "auto", monkeypatch, eps=0.1, n=3)
     counted = run(plant, 5e4, init, "auto", monkeypatch, eps=0.1, n=3, record_events=False)
     bare = run(plant, 5e4, init, "auto", monkeypatch, eps=0.1, n=3, record_states=False)
-    for res in (counted, bare):
+    folded = run(plant, 5e4, init, "auto", monkeypatch, eps=0.1, n=3,
+                 summaries=SummarySpec(0.0, None, True))
+    for res in (counted, bare, folded):
         np.testing.assert_array_equal(res.n_jumps, full.n_jumps)
         np.testing.assert_array_equal(res.final_valves, full.final_valves)
-        np.testing.assert_allclose(res.final, full.final, rtol=0, atol=ATOL_X)
-    assert len(counted.events) == 0
-    for col in ("trajectory", "j", "case", "valve"):
+        np.testing.assert_array_equal(res.final, full.final)
+    assert len(counted.events) == 0 and len(folded.events) == 0
+    for col in ("trajectory", "j", "case", "valve", "t"):
         np.testing.assert_array_equal(bare.events[col].values, full.events[col].values)
-    np.testing.assert_allclose(bare.events.t.values, full.events.t.values, rtol=0, atol=ATOL_T)
 
 
 def test_threads_give_identical_events(monkeypatch):
