@@ -63,7 +63,8 @@ from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZE
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
                      CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
                      CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REM_OVER,
-                     CTRL_REMEDY, NOISE_BAND, NOISE_LAM, NOISE_LEV, NOISE_WAIT, OPT_CLOCK,
+                     CTRL_REMEDY, NOISE_BAND, NOISE_LAM, NOISE_LEV, NOISE_THIN,
+                     NOISE_THIN_SF, NOISE_THIN_SIG, NOISE_WAIT, OPT_CLOCK,
                      RACK_CASE, REM_DITHER, REM_LOCKOUT, OPT_RECORD_EVENTS,
                      OPT_FOLD, OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END, STAGE_ALPHA,
                      STAGE_BETA)
@@ -72,7 +73,7 @@ from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess,
 from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
 from .hazard import HZ_COLS, clock_candidate, closed_time_lam, closed_time_switch, hazard_cum
 from .heap import heap_pop, heap_push, heapify
-from .rng import uniform01
+from .rng import exponential, uniform01
 from .summaries import fold_event, fold_room, fold_stage_change
 from .threads import for_each_trajectory
 
@@ -128,6 +129,64 @@ def _acc_advance(Y, k, Pc, A, B, alpha, s, lin):
     if lin:
         return temp_open_lin(Y, k, 1.0, -Pc, B, A, s)
     return open_state(Y, k, 1.0, -Pc, A, B, alpha, s)[0]
+
+
+# Thinning of an open valve under the time clock (see _thin_start): its state per case.
+TH_NONE, TH_PENDING, TH_ACCEPTED = 0, 1, 2
+# The bound's gap is lowered by this (degrees C, relative to the temperatures' scale) against
+# rounding, so that it stays below the true gap.
+THIN_MARGIN = 1e-10
+
+
+@callee(cache=True)
+def _thin_start(T, k, g, f, Pstar, Tl, eps, E):
+    """The next candidate of an open valve's switching under the time clock, by thinning
+    against a dominating intensity with a closed-form inverse (issue 12): (s, gap_bound),
+    s seconds after the state T (degrees C; inf: none, the valve can never enter its band),
+    and the lower bound on the gap at the candidate, which keeps it with probability
+    gap_bound / gap (see the module docstring, "Time clock").
+
+    With P frozen at Pstar, the pressure of the plant's whole range that cools fastest, the
+    frozen flow T_low(s) = Tinf + (T - Tinf) exp(-k s) bounds the valve's temperature from
+    below for every later time (comparison principle; P never leaves that range), so the gap
+    to the forced point, gap = T - (T_l - eps), is at least gap_low(s) = A exp(-k s) + B
+    (A = T - Tinf, B = Tinf - (T_l - eps)). The rate w = 1 / gap in the band (gap <= 2 eps)
+    and 0 above it is then at most w_bar = 1 / gap_low where gap_low <= 2 eps and 0 before
+    (the bound's entry s_e), whose integral from s_e, log1p(B expm1(k sigma) / g0) / (k B), is
+    inverted in closed form at the target E; where the bound settles above the forced point
+    (B > 0) or rises (A <= 0), the constant rate 1 / min gap_low dominates instead."""
+    Tinf = (g * Pstar + f) / k
+    Tf = Tl - eps
+    two = 2.0 * eps
+    A = T - Tinf
+    B = (Tinf - Tf) - THIN_MARGIN * (1.0 + abs(Tinf) + abs(Tf))
+    if A > 0.0 and B < two:
+        if A + B <= two:
+            se = 0.0
+            g0 = A + B
+        else:
+            # The bound's entry, moved earlier against rounding: the bound from there (g0 =
+            # 2 eps) is the frozen flow shifted earlier, so still below it.
+            se = math.log(A / (two - B)) / k
+            se = max(0.0, se - (LB_ABS + LB_REL * se))
+            g0 = two
+        if g0 <= 0.0:
+            return 0.0, 0.0  # at the forced point already (rounding): switch now
+        if B <= 0.0:
+            kBE = k * B * E
+            if abs(kBE) < 1e-8:
+                ratio = k * E * (1.0 + 0.5 * kBE)  # expm1(kBE) / B
+            else:
+                ratio = math.expm1(kBE) / B
+            sig = math.log1p(g0 * ratio) / k
+            return se + sig, g0 * math.exp(kBE - k * sig)
+        return se + B * E, B
+    if A <= 0.0 and A + B <= two:
+        gmin = A + B
+        if gmin <= 0.0:
+            return 0.0, 0.0
+        return gmin * E, gmin
+    return INF, 0.0
 
 
 @callee(cache=True)
@@ -213,6 +272,9 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     # they close; open valves are bounded by their entry into the neighbourhood and, once
     # refined, represent their hazard on the mode's window (kernels/hazard.py).
     timec = options[OPT_CLOCK] == CLOCK_TIME
+    # Open valves of the time clock are thinned (_thin_start) where the bound holds: no rack
+    # (P stays in the range of its modes) and no remedy; others keep the hazard's window.
+    thin = timec and not has_rack and not dither and not lockout
     N = valve.shape[1]
     G = kg.shape[0]
     xr = x[r]
@@ -247,6 +309,11 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     win_out = np.full(ntc, INF)
     lamref = np.zeros(ntc)                 # time clock, closed valves: lam at tref
     Tcur = np.empty(ntc)
+    th_ok = np.zeros(ntc, dtype=np.bool_)   # thinned: time clock, eps > 0, k > 0
+    th_st = np.zeros(ntc, dtype=np.int64)   # TH_NONE, TH_PENDING, TH_ACCEPTED
+    th_at = np.full(ntc, INF)               # the pending candidate (absolute s)
+    th_gl = np.zeros(ntc)                   # the bound's gap there (degrees C)
+    pstar = np.zeros(ntc)                   # bar, the pressure of the range that cools fastest
     Y = np.zeros(G)                        # accumulators at t_now
     Pcg = np.zeros(G)                      # their reference pressures P_c, bar
     Yt = np.zeros(G)
@@ -278,6 +345,11 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     w = BAND_STEPS * mmax / alpha_max
     if not w > 0.0:
         w = 1e-3 * (Pg_hi - Pg_lo) + 1e-12
+    if thin:
+        span = 1e-12 * (abs(Pg_lo) + abs(Pg_hi) + 1.0)
+        for q in range(N):
+            th_ok[q] = eps[q] > 0.0 and k[q] > 0.0
+            pstar[q] = Pg_hi + span if g[q] < 0.0 else Pg_lo - span
 
     # Closed valves into their heap; open valves counted per group (bounded at the reset).
     # The heap sizes are int64 from the start, not the constant 0, and the rack's events below
@@ -300,6 +372,17 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 actpos[gq] = nact
                 nact += 1
             nog[gq] += 1
+            if thin and th_ok[q]:
+                st = int(noise[r, NOISE_THIN, q])
+                if st == TH_PENDING or st == TH_ACCEPTED:  # from the previous call
+                    th_st[q] = st
+                    th_at[q] = noise[r, NOISE_THIN_SF, q]
+                    th_gl[q] = noise[r, NOISE_THIN_SIG, q]
+                else:  # the run's start: the process starts here, its target drawn then
+                    s_new, th_gl[q] = _thin_start(Tr[q], k[q], g[q], f[q], pstar[q], Tl[q],
+                                                  eps[q], lev[q] - lam[q])
+                    th_at[q] = t_now + s_new
+                    th_st[q] = TH_PENDING
         elif lockout and wait[q] != 0.0:
             scr[q] = _lock_defer(q, Tr[q], t_now, 0.0,
                                  lock_free_time(q, clock_state[r], counts[r], rem_level),
@@ -366,7 +449,10 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                     cref[q] = tc
                     Tref[q] = xs[q]
                     Yref[q] = 0.0
-                    lbv[q] = _open_lb(xs[q], t_now + tc, k[q], g[q], f[q], Lv[q], Pa, Pb)
+                    if thin and th_ok[q]:
+                        lbv[q] = th_at[q]  # (the bound holds whatever the band)
+                    else:
+                        lbv[q] = _open_lb(xs[q], t_now + tc, k[q], g[q], f[q], Lv[q], Pa, Pb)
                     okk[no] = lbv[q]
                     oi[no] = q
                     no += 1
@@ -388,6 +474,43 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 break
             q, no = heap_pop(okk, oi, no)
             gq = group[q]
+            if thin and th_ok[q]:
+                # A thinned valve: its key is its candidate. Every switching not known yet
+                # comes at or after it (the heap's order), so one before the earliest known
+                # switching (and within the call and the band) is decided now: kept, it is
+                # this step's switching; rejected, its process restarts there.
+                s_q = (th_at[q] - t_now) - tc
+                if th_st[q] == TH_PENDING and s_q < s_best and s_q <= t_stop - t_now:
+                    Pq = Pinf + dP * math.exp(-alpha * s_q)
+                    tolP = 1e-12 * (abs(Pa) + abs(Pb))
+                    if Pq >= Pa - tolP and Pq <= Pb + tolP:
+                        Yq = _acc_advance(Y[gq], kg[gq], Pcg[gq], Pinf, dP, alpha, s_q, lin)
+                        Tq = _open_temp(Tref[q], _age(q, t_now, tc, s_q, tref, cref), Yref[q],
+                                        Yq, k[q], g[q], f[q], Pcg[gq])
+                        gap = Tq - (Tl[q] - eps[q])
+                        qstats[r, 0] += 1
+                        keep = gap <= 0.0 or th_gl[q] <= 0.0
+                        if not keep and gap <= 2.0 * eps[q]:
+                            keep = uniform01(rng[r]) * gap < th_gl[q]
+                        if keep:
+                            th_st[q] = TH_ACCEPTED
+                        else:
+                            s_new, th_gl[q] = _thin_start(Tq, k[q], g[q], f[q], pstar[q], Tl[q],
+                                                          eps[q], exponential(rng[r]))
+                            th_at[q] = th_at[q] + s_new
+                            lbv[q] = th_at[q]
+                            no = heap_push(okk, oi, no, lbv[q], q)
+                            continue
+                sx[q] = s_q if th_st[q] == TH_ACCEPTED else INF
+                win_in[q] = INF
+                lbv[q] = th_at[q]
+                refl[nref] = q
+                nref += 1
+                if sx[q] < s_best:
+                    s_best = sx[q]
+                    if s_best < s_thr:
+                        s_thr = s_best
+                continue
             Tq = _case_temp(q, t_now, tc, 0.0, Vr, tref, cref, Tref, Yref, Y, group, Pcg,
                             a, b, k, g, f)
             tref[q] = t_now
@@ -688,9 +811,17 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
                 nog[gq] += 1
                 Yref[q] = Y[gq]
                 lbv[q] = _open_lb(xs[q], t_now + tc, k[q], g[q], f[q], Lv[q], Pa, Pb)
+                if thin and th_ok[q]:  # its process starts at the opening, with the draw U
+                    s_new, th_gl[q] = _thin_start(xs[q], k[q], g[q], f[q], pstar[q], Tl[q],
+                                                  eps[q], U)
+                    th_at[q] = t_now + (tc + s_new)
+                    th_st[q] = TH_PENDING
+                    lbv[q] = th_at[q]
                 tx[q] = -INF
                 no = heap_push(okk, oi, no, lbv[q], q)
             else:
+                if thin and th_ok[q]:
+                    th_st[q] = TH_NONE
                 nog[gq] -= 1
                 if nog[gq] == 0:
                     # Drop the group from the active list (swap with the last).
@@ -729,6 +860,10 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         if timec and eps[q] > 0.0 and not Vr[q]:
             lam[q] = lamref[q] + closed_time_lam(Tref[q], a[q], b[q], Tu[q], eps[q],
                                                  _age(q, t_now, tc, 0.0, tref, cref))
+        if thin and th_ok[q]:  # the pending candidate, for the next call
+            noise[r, NOISE_THIN, q] = float(th_st[q] if Vr[q] else TH_NONE)
+            noise[r, NOISE_THIN_SF, q] = th_at[q]
+            noise[r, NOISE_THIN_SIG, q] = th_gl[q]
     xr[N] = Pn
     clock_state[r, CLK_T] = t_now
     clock_state[r, CLK_TIMER] = timer
