@@ -1,14 +1,18 @@
 """The event-queue kernel (kernels/queue.py) against the dense kernel (kernels/ensemble.py).
 
-Both simulate the same hybrid system exactly; the queue kernel only changes the bookkeeping
-(lazy states, heaps, pressure-band bounds), so with the same seed they must give the same
-events: the same sequence of (trajectory, j, case, valve), and times and states equal up to
-rounding. The last test checks the open-valve crossing solver they share against an
+Both simulate the same hybrid system exactly; for the distance clock the queue kernel only
+changes the bookkeeping (lazy states, heaps, pressure-band bounds), so with the same seed
+they must give the same events: the same sequence of (trajectory, j, case, valve), and times
+and states equal up to rounding. Under the time clock the queue thins the open valves'
+hazard where the dense kernel integrates it: their draws differ, and they are compared in
+law (KS tests with fixed seeds), by the random time change, and the queue against itself
+cut into many calls. The last test checks the open-valve crossing solver they share against an
 independent search. No timing here (benchmarks/ measures speed).
 """
 import numba
 import numpy as np
 import pytest
+from scipy import stats
 
 import refsync
 import refsync.simulation as S
@@ -148,23 +152,100 @@ def test_arclength_clock_uses_the_dense_kernel(monkeypatch):
             assert S.LAST_KERNEL_STATS["kernel"] == kernel
 
 
+# The time clock: the event queue thins its open valves' hazard (kernels/queue.py,
+# _thin_start), the dense kernel integrates it (kernels/hazard.py), and their draws differ, so
+# the two are compared in law (as tests/test_kernel_small_clock.py compares small_clock):
+# for each event index j the j-th switching's time and offset are iid over trajectories from
+# one start, and a two-sample KS test per j and quantity at level ALPHA (the false-failure
+# rate for a seed drawn at random; each test uses fixed seeds, so it is deterministic).
+ALPHA = 1e-3
+TIME_LAW_SETTINGS = {
+    # plant, eps, start, horizon (s), trajectories, events compared
+    "paper": (lambda: refsync.preset("paper"), 0.2, [[4.95, 1.0, 0.068]], 900.0, 1500, 6),
+    "ten heterogeneous": (lambda: hetero_plant(10, vary_k=True), 0.2, None, 400.0, 1500, 8),
+}
+
+
+def _offsets(ev, plant):
+    """u at each switching: T_q - T_u at an opening, T_l - T_q at a closing (degrees C)."""
+    arr = plant.as_arrays()
+    q = ev["case"].to_numpy() - 1
+    T = ev[[f"T_{i}" for i in range(1, plant.n_cases + 1)]].to_numpy()[np.arange(len(q)), q]
+    return np.where(ev["valve"].to_numpy() == 1, T - arr["T_u"][q], arr["T_l"][q] - T)
+
+
+def _per_event(res, plant, j_max):
+    ev = res.events
+    u = _offsets(ev, plant)
+    return {j: (ev["t"].to_numpy()[(ev["j"] == j).to_numpy()], u[(ev["j"] == j).to_numpy()])
+            for j in range(1, j_max + 1)}
+
+
+@pytest.mark.parametrize("setting", sorted(TIME_LAW_SETTINGS))
+def test_time_clock_same_law_as_dense(setting, monkeypatch):
+    """H0: under the time clock the j-th switching's time and offset have the same law in
+    the event queue (thinning) as in the dense kernel (the integrated hazard). Two-sample KS
+    per j and quantity at ALPHA, on iid trajectories from one start (different seeds)."""
+    make, eps, init, t_end, n, j_max = TIME_LAW_SETTINGS[setting]
+    plant = make()
+    init = init or [spread_start(plant)]
+    queue = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", n=n, seed=101)
+    dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, clock="time", n=n, seed=202)
+    a, b = _per_event(queue, plant, j_max), _per_event(dense, plant, j_max)
+    for j in range(1, j_max + 1):
+        assert len(a[j][0]) > 0.95 * n and len(b[j][0]) > 0.95 * n, j
+        for what, x, y in (("time", a[j][0], b[j][0]), ("offset", a[j][1], b[j][1])):
+            p = stats.ks_2samp(x, y).pvalue
+            assert p > ALPHA, f"event {j}, {what}: KS p = {p:.3g}"
+    u = _offsets(queue.events, plant)
+    assert np.all(np.abs(u) <= eps + 1e-12) and np.abs(u).max() > 0.5 * eps
+
+
+def test_time_clock_comparison_detects_a_wrong_law(monkeypatch):
+    """Power check: the same comparison tells the time clock from the distance clock (whose
+    switching offsets are uniform on the band) in the queue."""
+    make, eps, init, t_end, n, _ = TIME_LAW_SETTINGS["paper"]
+    plant = make()
+    timed = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", n=n, seed=101)
+    dist = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="distance", n=n,
+               seed=101)
+    a, b = _per_event(timed, plant, 2), _per_event(dist, plant, 2)
+    assert stats.ks_2samp(a[2][1], b[2][1]).pvalue < 1e-6
+
+
 @pytest.mark.parametrize("n_cases,eps,t_end", [(None, 0.1, 2e4), (10, 0.2, 5e3), (50, 0.1, 2e3)])
-def test_time_clock_same_events_as_dense(n_cases, eps, t_end, monkeypatch):
-    """The time clock in the event queue (closed valves: a closed-form switching time computed
-    when they close; open valves: bounded by their entry into the neighbourhood, then the
-    hazard on the mode's window) gives the dense kernel's events, also across chunks and
-    small event buffers (the closed valves' integrated hazard is written back at each stop)."""
+def test_time_clock_does_not_depend_on_the_cuts(n_cases, eps, t_end, monkeypatch):
+    """The queue's time clock draws at points of time taken in time order (a candidate, its
+    uniform, the next target), so a run cut into many kernel calls (small event buffers,
+    progress chunks) gives the events of one call, to rounding, as the dense kernel does."""
     if n_cases is None:
         plant, init = refsync.preset("paper"), [[1.0, 3.0, 0.5]]
     else:
         plant = hetero_plant(n_cases)
         init = [spread_start(plant)]
-    dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, clock="time")
-    queue = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time")
-    assert_same_events(dense, queue)
+    whole = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time")
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     chunked = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", progress=True)
-    assert_same_events(dense, chunked)
+    assert_same_events(whole, chunked)
+    assert S.LAST_KERNEL_STATS["kernel"] == "queue"
+
+
+def test_time_clock_integrated_hazard_is_exponential(monkeypatch):
+    """H0: in the queue's time clock the integrated hazard from a facet's activation to its
+    switching, recomputed independently by quadrature along the exact flow
+    (tests/test_noise_clocks.py), is iid Exp(1) per (case, facet): one-sample KS at ALPHA,
+    at least 300 switchings per group (four heterogeneous cases, per-case eps)."""
+    from test_noise_clocks import integrated_hazards
+    plant = hetero_plant(4, vary_k=True)
+    eps = (0.1, 0.2, 0.3, 0.15)
+    res = run(plant, 6e4, [spread_start(plant)], "queue", monkeypatch, eps=eps, clock="time",
+              n=2, seed=31)
+    lams = integrated_hazards(plant, res, np.asarray(eps), "time")
+    assert len(lams) == 8
+    for (case, valve), lam in sorted(lams.items()):
+        assert len(lam) >= 300, (case, valve, len(lam))
+        p = stats.kstest(lam, "expon").pvalue
+        assert p > ALPHA, f"case {case}, {'opening' if valve else 'closing'}: KS p = {p:.3g}"
 
 
 def test_thousand_cases_open_share(monkeypatch):

@@ -46,7 +46,12 @@ from test_kernel_small import _packed, hetero_plant  # noqa: E402
 from test_noise_clocks import _heterogeneous, _turning_plant, integrated_hazards  # noqa: E402
 
 ALPHA = 1e-3  # per KS test: the false-failure rate for a random seed
-REFERENCE = {"time": "queue", "arclength": "dense"}
+# The kernel that runs each clock beyond SMALL_MAX_CASES (and when the event queue is forced).
+LARGE_N_KERNEL = {"time": "queue", "arclength": "dense"}
+# The reference of the comparisons in law: the dense kernel, which integrates the hazard
+# (Chebyshev product integration) instead of thinning it, as this kernel and, under the time
+# clock, the event queue do.
+REFERENCE = {"time": "dense", "arclength": "dense"}
 
 
 def run(plant, t_end, init, kernel, monkeypatch, eps=0.1, clock="time", n=2, seed=11,
@@ -98,16 +103,16 @@ def test_dispatch(monkeypatch):
                          remedy=Remedy("dither", 0.4)) == "dense"
         big = refsync.preset("physical", n_cases=S.SMALL_MAX_CASES + 1)
         assert kernel_of(big, [spread_start(big)], NoiseSpec(0.1, clock=clock)) == \
-            REFERENCE[clock]
+            LARGE_N_KERNEL[clock]
         store = refsync.preset("store")
         assert kernel_of(store, [spread_start(store)], NoiseSpec(0.1, clock=clock)) == \
-            REFERENCE[clock]
+            LARGE_N_KERNEL[clock]
         assert kernel_of(paper, init, NoiseSpec(0.2, clock=clock, method="sampled",
                                                 dt=1.0)) == "dense"
         monkeypatch.setattr(S, "KERNEL", "small")  # forced: any N
         assert kernel_of(big, [spread_start(big)], NoiseSpec(0.1, clock=clock)) == "small_clock"
         monkeypatch.setattr(S, "KERNEL", "queue")
-        assert kernel_of(paper, init, NoiseSpec(0.1, clock=clock)) == REFERENCE[clock]
+        assert kernel_of(paper, init, NoiseSpec(0.1, clock=clock)) == LARGE_N_KERNEL[clock]
         monkeypatch.setattr(S, "KERNEL", "auto")
     assert kernel_of(paper, init, NoiseSpec(0.1)) == "small"
 
@@ -125,7 +130,7 @@ J_MAX = 6
 @pytest.mark.parametrize("setting", sorted(IID_SETTINGS))
 def test_same_law_as_the_reference_kernel(setting, clock, monkeypatch):
     """H0: for each j <= 6, the j-th switching's time and offset have the same law under
-    small_clock as under the reference kernel (event queue for time, dense for arclength).
+    small_clock as under the reference kernel (the dense kernel, for both clocks).
 
     Test: two-sample KS per j and quantity, level ALPHA = 1e-3 each, on N_IID = 1500
     independent trajectories per kernel (iid per j; different seeds for the two kernels)."""
