@@ -18,8 +18,8 @@ comparison.
     python benchmarks/bench_cases.py --quick    # t_end = 1e4 s, for development
     python benchmarks/bench_cases.py --compare  # N = 1000 over 4e4 s with both kernels: same
                                                 # events? and the two times (half a minute)
-    python benchmarks/bench_cases.py --quick --clock time   # the time clock (dense kernel:
-                                                # the event queue runs the distance clock only)
+    python benchmarks/bench_cases.py --clock time   # the time clock (N <= 6: kernels/
+                                                # small_clock.py; beyond: the event queue)
 """
 from __future__ import annotations
 
@@ -102,7 +102,8 @@ def main(argv=None):
                     help="only compare the two kernels' events at N = 1000 over 4e4 s")
     ap.add_argument("--eps", type=float, default=0.1, help="noise half-width, degrees C")
     ap.add_argument("--clock", choices=("distance", "time", "arclength"), default="distance",
-                    help="noise clock (time and arclength run the dense kernel)")
+                    help="noise clock (beyond N = 6: time runs the event queue, arclength the "
+                         "dense kernel)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="timed runs per row (the fastest is kept)")
     ap.add_argument("--json", metavar="FILE", help="write the rows as JSON")

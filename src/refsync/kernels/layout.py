@@ -67,7 +67,10 @@ Per-trajectory state (row r)
            candidate pending, 2 accepted, 3 the Chebyshev fallback), NOISE_THIN_SF (its forced
            point, s after the trajectory's clock), NOISE_THIN_SIG (the candidate's distance
            before it, s) and NOISE_THIN_RHO (the dominating intensity's constant: 1 / (rho
-           sigma) is its rate, 1/s).
+           sigma) is its rate, 1/s); the event-queue kernel (:mod:`refsync.kernels.queue`)
+           keeps an open valve's thinning under the time clock in NOISE_THIN (0 none, 1 a
+           candidate pending, 2 accepted), NOISE_THIN_SF (the candidate's time, s on the
+           trajectory's clock) and NOISE_THIN_SIG (the bound's gap there, degrees C).
 ``rng``    uint64 [n, 4]: xoshiro256** states.
 
 Buffers (flushed by the driver when full)

@@ -3,13 +3,10 @@ switching event that does not grow with the number of cases N.
 
 It runs the same hybrid system, noise and event rules as
 :func:`refsync.kernels.ensemble.run_one_exact` for the exact method with the distance clock
-or the time clock (any eps, including 0 and per-case values) and gives the same events up to
-rounding; only the bookkeeping differs (``docs/performance.md``). Under the time clock
-(issue 12) a closed valve's switching time is the closed form of
-:func:`refsync.kernels.hazard.closed_time_switch`, computed when it closes; an open valve's
-lower bound aims at its entry into the neighbourhood, and a refined open valve represents its
-integrated hazard on the mode's window (:func:`refsync.kernels.hazard.clock_candidate`) and
-accumulates it over the step.
+or the time clock (any eps, including 0 and per-case values). With the distance clock it
+gives the same events up to rounding; only the bookkeeping differs (``docs/performance.md``).
+The time clock (issue 12) is described below; its events agree with the dense kernel's in
+law (``tests/test_kernel_large_n.py``).
 
 * **Lazy states.** A case's temperature is stored at its own last update time t_ref and
   evaluated in closed form only when needed: at its own switching, when it is a candidate,
@@ -39,6 +36,29 @@ accumulates it over the step.
   the clock is kept as a compensated sum (``t + tc``) so that a state's age is the sum of the
   steps since it was stored, as in the dense kernel, not a difference of rounded absolute
   times.
+
+**Time clock.** A closed valve's switching time is the closed form of
+:func:`refsync.kernels.hazard.closed_time_switch`, computed when it closes (its temperature
+does not involve P). An open valve (eps > 0, k > 0, no rack, no remedy) is **thinned**
+(Lewis and Shedler; :func:`_thin_start`): with P frozen at the pressure of the plant's whole
+range [beta, beta + sum m] / alpha (and P now) that cools fastest, the frozen flow bounds its
+temperature from below for all later times, whatever the other valves do, so 1 / gap_low
+(gap to the forced point T_l - eps) dominates its rate 1 / gap in the band and 0 above it,
+with a closed-form inverse of its integral. The valve waits in the open heap keyed by its
+candidate, an exact time: when the candidate comes before the earliest known switching (every
+switching not yet known comes later: the heap's order), the valve's state there (O(1), from
+its group's accumulator) decides it: kept with probability gap_low / gap (one uniform draw),
+it is the step's switching; rejected, its process restarts there from the true state with a
+new Exp(1) target (exact by memorylessness). So an open valve costs nothing at events that
+are not its candidates: 1.9 candidates per switching on the physical preset with 1000 cases
+over 1e5 s (3.0 over 1e4 s; ``docs/performance.md``), where every open valve inside its band
+was refined at every event before (23.5 refinements per event over 1e5 s). Every draw is made at a point of time (a candidate's uniform and the next target; the
+first target is the opening's draw), in time order, and a pending candidate is kept between
+calls in NOISE_THIN* (:mod:`refsync.kernels.layout`), so a run cut into calls gives the
+events of one call (to rounding). Valves that are not thinned (a rack, a remedy) keep the
+window of :func:`refsync.kernels.hazard.clock_candidate`: their lower bound aims at the entry
+into the neighbourhood, and a refined one represents its integrated hazard on the mode's
+window and accumulates it over the step.
 
 Simultaneous switchings (times within the dense kernel's tie tolerance switch at one instant,
 in case order), the draw order (one draw per case at the start, then one per switching in
