@@ -163,6 +163,10 @@ TIME_LAW_SETTINGS = {
     # plant, eps, start, horizon (s), trajectories, events compared
     "paper": (lambda: refsync.preset("paper"), 0.2, [[4.95, 1.0, 0.068]], 900.0, 1500, 6),
     "ten heterogeneous": (lambda: hetero_plant(10, vary_k=True), 0.2, None, 400.0, 1500, 8),
+    # noise-free cases beside thinned ones: their crossings use the pressure band's bounds,
+    # which a thinned candidate must respect (it is decided only while P stays in the band)
+    "eight, some noise-free": (lambda: hetero_plant(8), (0.0, 0.1, 0.2, 0.0, 0.3, 0.05, 0.0,
+                                                        0.15), None, 400.0, 1500, 8),
 }
 
 
@@ -174,11 +178,18 @@ def _offsets(ev, plant):
     return np.where(ev["valve"].to_numpy() == 1, T - arr["T_u"][q], arr["T_l"][q] - T)
 
 
-def _per_event(res, plant, j_max):
+def _per_event(res, plant, j_max, eps=None):
+    """{j: (times, offsets)} of every trajectory's j-th switching of a noisy case (eps > 0:
+    a noise-free case can switch at the same time in every trajectory, which a KS test of
+    two kernels would tell apart by their rounding)."""
     ev = res.events
     u = _offsets(ev, plant)
-    return {j: (ev["t"].to_numpy()[(ev["j"] == j).to_numpy()], u[(ev["j"] == j).to_numpy()])
-            for j in range(1, j_max + 1)}
+    if eps is not None:
+        e = np.broadcast_to(np.asarray(eps, dtype=float), (plant.n_cases,))
+        noisy = e[ev["case"].to_numpy() - 1] > 0.0
+        ev, u = ev[noisy], u[noisy]
+    j = ev.groupby("trajectory").cumcount().to_numpy() + 1
+    return {k: (ev["t"].to_numpy()[j == k], u[j == k]) for k in range(1, j_max + 1)}
 
 
 @pytest.mark.parametrize("setting", sorted(TIME_LAW_SETTINGS))
@@ -191,14 +202,17 @@ def test_time_clock_same_law_as_dense(setting, monkeypatch):
     init = init or [spread_start(plant)]
     queue = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", n=n, seed=101)
     dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, clock="time", n=n, seed=202)
-    a, b = _per_event(queue, plant, j_max), _per_event(dense, plant, j_max)
+    a, b = _per_event(queue, plant, j_max, eps), _per_event(dense, plant, j_max, eps)
     for j in range(1, j_max + 1):
         assert len(a[j][0]) > 0.95 * n and len(b[j][0]) > 0.95 * n, j
         for what, x, y in (("time", a[j][0], b[j][0]), ("offset", a[j][1], b[j][1])):
             p = stats.ks_2samp(x, y).pvalue
             assert p > ALPHA, f"event {j}, {what}: KS p = {p:.3g}"
     u = _offsets(queue.events, plant)
-    assert np.all(np.abs(u) <= eps + 1e-12) and np.abs(u).max() > 0.5 * eps
+    e = np.broadcast_to(np.asarray(eps, dtype=float), (plant.n_cases,))[
+        queue.events["case"].to_numpy() - 1]
+    assert np.all(np.abs(u) <= e + 1e-12) and np.abs(u).max() > 0.5 * e.max()
+    np.testing.assert_allclose(u[e == 0.0], 0.0, rtol=0, atol=1e-9)  # on their thresholds
 
 
 def test_time_clock_comparison_detects_a_wrong_law(monkeypatch):
