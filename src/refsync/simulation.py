@@ -15,6 +15,7 @@ from .kernels import ahead as KA
 from .kernels import ensemble as K
 from .kernels import layout as LY
 from .kernels import queue as Q
+from .kernels import queue_arc as QA
 from .kernels import small as SK
 from .kernels import small_clock as SCK
 from .kernels.rng import seed_states
@@ -78,7 +79,9 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
         # dither's band offsets nor lockout's deferrals: those runs take the dense kernel.
         return False
     # The event queue runs the distance and time clocks (issue 12); arclength's speed couples
-    # every case at every instant, so it stays on the dense kernel.
+    # every case at every instant: it runs kernels/queue_arc.py where that kernel's speed
+    # bound and O(1) speed hold (queue_arc.eligible, checked by simulate), else the dense
+    # kernel.
     return method == K.METHOD_EXACT and (clock in (K.CLOCK_DISTANCE, K.CLOCK_TIME)
                                          or not np.any(eps > 0))
 
@@ -300,7 +303,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         KA.start("small", SK.run_one_small) if use_small else KA.forked.Child(None)
     with ahead:
         K.init_levels(method, clock, cases, x, valve, noise_state, rng)
-        use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy)
+        use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy) or (
+            KERNEL != "dense" and method == K.METHOD_EXACT and clock == K.CLOCK_ARCLENGTH
+            and QA.eligible(cases, stage_table, remedy, x))
         # The queue and small-N kernels fold the events themselves: no event buffers
         # (record_states then says whether P or the event time is folded).
         fused = summaries is not None and use_queue and FUSED_SUMMARIES

@@ -76,7 +76,7 @@ import numpy as np
 from numba import njit
 
 from .callee import callee
-from .ensemble import (BUFFER_FULL, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
+from .ensemble import (BUFFER_FULL, CLOCK_ARCLENGTH, CLOCK_DISTANCE, CLOCK_TIME, FINISHED, MAX_ZERO_STEPS_PER_CASE,
                        METHOD_EXACT, RUNNING, TIE_ATOL, TIE_RTOL, ZENO, _new_level,
                        lock_free_time, lock_is_free, lock_record_opening, record_event,
                        samples_before, step_within_sample_room)
@@ -988,8 +988,12 @@ def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x
     status = counts[:, CNT_STATUS]
     rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
     status[rows] = RUNNING
-    run_one = run_one_queue_distance_norack if uses_distance_norack(options, stages) \
-        else run_one_queue
+    if int(options[OPT_CLOCK]) == CLOCK_ARCLENGTH:
+        from .queue_arc import run_one_queue_arc as run_one  # (imports this module)
+    elif uses_distance_norack(options, stages):
+        run_one = run_one_queue_distance_norack
+    else:
+        run_one = run_one_queue
     t_stop = float(t_stop)
     args = (t_stop, times, options, cs, stages, control, group, kg, x, valve, clock_state,
             counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, qstats, fold)

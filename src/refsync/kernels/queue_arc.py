@@ -1,0 +1,436 @@
+"""The arclength clock in the event queue: exact simulation of plants with many display cases
+under switching noise integrated against arc length, at a cost per switching that does not
+grow with the number of cases N (issue 12).
+
+Under the ``arclength`` clock case i switches at the rate ``w_i = c / gap_i`` in its band
+(0 above it), with ``c = |dx/dt|`` the speed of the whole state (T_1, ..., T_N, P) and gap_i
+the distance to its forced point (``eps - u_i``): every case's rate depends on every other
+case at every instant. The dense kernel integrates it per case and mode. Here every case is
+**thinned** (Lewis and Shedler) against a dominating rate with a closed-form inverse, and the
+speed is evaluated only at a candidate, in O(1):
+
+* **A speed bound for all later times.** On the plants this kernel runs (see
+  :func:`eligible`) every temperature stays in its band [T_l - eps, T_u + eps] and P in the
+  range [beta, beta + sum m] / alpha of its modes (and P now); the rates are affine in T and
+  P, so |T_i'| is at most its largest value at the corners and
+  ``C^2 = sum_i max |T_i'|^2 + (alpha (P_hi - P_lo))^2`` bounds c^2 whatever happens
+  (widened by 1e-9 relative). ``c <= C``.
+* **Closed valve:** its temperature does not involve P, so its gap is exact and C / gap
+  dominates w; its integral inverts in closed form (the time clock's
+  :func:`refsync.kernels.hazard.closed_time_switch` with the target E / C). A candidate is
+  kept with probability c / C.
+* **Open valve:** the frozen flow at the pressure of the range that cools fastest bounds its
+  temperature from below (:func:`refsync.kernels.queue._thin_start`, with the target E / C):
+  C / gap_low dominates w, and a candidate is kept with probability (c / C) (gap_low / gap).
+* **The speed in O(1).** The plants here share a, k = a + c and g across cases (their
+  bands, loads, f and pressure steps may differ). A closed valve stored at t_i has
+  ``T_i' = D_i exp(-a (t - t_i))`` (D_i = b_i - a T_i(t_i)); an open one
+  ``T_i' = h - k E_i Z_i``, with ``h = g (P - P_c - k Y)`` common to all (Y the open valves'
+  accumulator around P_c, :mod:`refsync.kernels.queue`), ``E_i = exp(-k (t - t_i))`` and
+  ``Z_i = T_i(t_i) - (f_i + g P_c) / k - g Y(t_i)``. So
+  ``sum T_i'^2 = e_a^2 V + n h^2 - 2 h k e_k W_1 + k^2 e_k^2 W_2`` with
+  ``e_x = exp(-x (t - t_b))`` and the sums V = sum D_i^2 exp(2 a (t_i - t_b)), W_1 =
+  sum Z_i exp(k (t_i - t_b)), W_2 = sum of its squares, updated as a valve switches (each
+  valve's own terms are kept, so that it takes out exactly what it put in). Every valve is
+  stored at t_b again (and the accumulator restarted) when a or k times (t - t_b) passes
+  REBASE (O(N), about every 150 s on the physical preset), so that the terms differ by at
+  most a factor e^REBASE and the sums lose no accuracy to cancellation.
+
+The valves wait in one heap keyed by their candidates (exact times). The earliest is decided
+there, from the state and the speed at that time (the mode holds until then: every other
+switching comes later): kept, it is the next switching; rejected, its process restarts from
+that state with a new Exp(1) target (exact by memorylessness, as in the small-N kernel
+:mod:`refsync.kernels.small_clock`), and no time passes. Every draw is made at a point of
+time, in time order, and the candidates are kept between calls in NOISE_THIN*
+(:mod:`refsync.kernels.layout`), so a run cut into calls gives the events of one call (to
+rounding). The draws differ from the dense kernel's: the two agree in law
+(``tests/test_kernel_queue_arc.py``).
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from .callee import callee
+from .ensemble import (BUFFER_FULL, CLOCK_ARCLENGTH, FINISHED, MAX_ZERO_STEPS_PER_CASE,
+                       METHOD_EXACT, RUNNING, ZENO, _new_level, record_event,
+                       step_within_sample_room)
+from .flows import temp_closed
+from .hazard import closed_time_switch
+from .heap import heap_pop, heap_push
+from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
+                     CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS, NOISE_LEV,
+                     NOISE_THIN, NOISE_THIN_SF, NOISE_THIN_SIG, OPT_FOLD, OPT_RECORD_EVENTS,
+                     OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END, STAGE_ALPHA,
+                     STAGE_BETA)
+from .queue import TH_ACCEPTED, TH_NONE, TH_PENDING, _acc_advance, _open_temp, _thin_start
+from .rng import exponential, uniform01
+from .summaries import fold_event, fold_room
+from .threads import for_each_trajectory
+
+INF = math.inf
+REBASE = 1.0      # store every valve again when max(a, k) (t - t_b) passes this
+C_SLACK = 1e-9    # the speed bound is widened by this (relative) against rounding
+
+
+def eligible(cases: np.ndarray, stages: np.ndarray, remedy, x: np.ndarray) -> bool:
+    """Whether a run can take this kernel: eps > 0 for every case, no rack (one stage row)
+    and no remedy; a, k and g shared by all cases (f may differ: it cancels from the open
+    valves' common term h); every case's closed flow heading above
+    T_u + eps (b / a) and its open flow below T_l - eps at every pressure of the range (so
+    that the temperatures stay in their bands); and every start inside its band."""
+    if remedy is not None or stages.shape[0] != 1:
+        return False
+    a, b, k = cases[:, CASE_A], cases[:, CASE_B], cases[:, CASE_K]
+    g, f, m, eps = cases[:, CASE_G], cases[:, CASE_F], cases[:, CASE_M], cases[:, CASE_EPS]
+    Tl, Tu = cases[:, CASE_TL], cases[:, CASE_TU]
+    if not (np.all(eps > 0.0) and np.all(a > 0.0) and np.all(k > 0.0)):
+        return False
+    if not all(np.all(v == v[0]) for v in (a, k, g)):
+        return False
+    alpha, beta = stages[0, STAGE_ALPHA], stages[0, STAGE_BETA]
+    N = cases.shape[0]
+    T, P = x[:, :N], x[:, N]
+    p_lo = min(float(P.min()), beta / alpha)
+    p_hi = max(float(P.max()), (beta + m.sum()) / alpha)
+    t_inf_hi = np.maximum(g * p_lo + f, g * p_hi + f) / k
+    return bool(np.all(b / a > Tu + eps) and np.all(t_inf_hi < Tl - eps)
+                and np.all(T >= Tl - eps) and np.all(T <= Tu + eps))
+
+
+@callee(cache=True)
+def _candidate(valve_q, T, a, b, k, g, f, Pstar, Tl, Tu, eps, E, C):
+    """A valve's next candidate from its state T (degrees C) with the target E: (s after the
+    state, the gap bound there for an open valve; -1 for a closed one, whose gap is exact)."""
+    if valve_q:
+        return _thin_start(T, k, g, f, Pstar, Tl, eps, E / C)
+    return closed_time_switch(T, a, b, Tu, eps, E / C), -1.0
+
+
+@njit(cache=True, nogil=True, no_cfunc_wrapper=True)
+def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
+                      clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
+                      sm_count, qstats, fold):
+    """Advance trajectory r to t_stop under the arclength clock (arguments as
+    :func:`refsync.kernels.queue.run_one_queue`; ``control``, ``group`` and ``kg`` are not
+    read: :func:`eligible` plants). ``qstats[r]``: candidates decided, rebases, switchings,
+    and the sum of open valves over switchings."""
+    t0 = times[RUN_T0]
+    t_end = times[RUN_T_END]
+    sample_dt = times[RUN_SAMPLE_DT]
+    record_events = options[OPT_RECORD_EVENTS] != 0
+    record_states = options[OPT_RECORD_STATES] != 0
+    fold_events = options[OPT_FOLD] != 0
+    b = np.ascontiguousarray(cs[:, CASE_B])
+    f = np.ascontiguousarray(cs[:, CASE_F])
+    m = np.ascontiguousarray(cs[:, CASE_M])
+    Tl = np.ascontiguousarray(cs[:, CASE_TL])
+    Tu = np.ascontiguousarray(cs[:, CASE_TU])
+    eps = np.ascontiguousarray(cs[:, CASE_EPS])
+    A = cs[0, CASE_A]
+    Kk = cs[0, CASE_K]
+    G = cs[0, CASE_G]
+    alpha = stages[0, STAGE_ALPHA]
+    beta = stages[0, STAGE_BETA]
+    stage = counts[r, CNT_STAGES]
+    N = valve.shape[1]
+    xr = x[r]
+    Tr = xr[:N]
+    Vr = valve[r]
+    lev = noise[r, NOISE_LEV]
+    rs = rng[r]
+    ev_cap = ev_real.shape[1]
+    t_now = clock_state[r, CLK_T]
+    tc = 0.0                   # compensation: the clock is t_now + tc
+    Pn = xr[N]
+
+    tref = np.empty(N)         # time of the stored state, s (and cref: its compensation)
+    cref = np.zeros(N)
+    Tref = np.empty(N)         # stored temperature, degrees C
+    Yref = np.zeros(N)         # open: the accumulator at tref
+    th_st = np.zeros(N, dtype=np.int64)
+    th_at = np.full(N, INF)    # candidate (absolute s)
+    th_gl = np.zeros(N)        # open: the gap bound there (degrees C); closed: -1
+    hk = np.empty(N)           # the heap of candidates
+    hi = np.empty(N, dtype=np.int64)
+    t1 = np.zeros(N)           # each valve's terms in the speed sums
+    t2 = np.zeros(N)
+    xs = np.empty(N)
+
+    msum = 0.0
+    msum_all = 0.0
+    n_open = 0
+    for q in range(N):
+        msum_all += m[q]
+        if Vr[q]:
+            msum += m[q]
+            n_open += 1
+    P_lo = min(Pn, beta / alpha)
+    P_hi = max(Pn, (beta + msum_all) / alpha)
+    span = 1e-12 * (abs(P_lo) + abs(P_hi) + 1.0)
+    Pstar = P_hi + span if G < 0.0 else P_lo - span
+    C2 = (alpha * (P_hi - P_lo)) ** 2
+    for q in range(N):
+        lo = Tl[q] - eps[q]
+        up = Tu[q] + eps[q]
+        mq = max(abs(b[q] - A * lo), abs(b[q] - A * up))
+        for P in (P_lo, P_hi):
+            mq = max(mq, abs(G * P + f[q] - Kk * lo), abs(G * P + f[q] - Kk * up))
+        C2 += mq * mq
+    C = math.sqrt(C2) * (1.0 + C_SLACK) + 1e-300
+
+    # Every valve stored now; the candidates restored (from the previous call) or started.
+    Y = 0.0
+    Pc = Pn
+    tb = t_now
+    nh = np.int64(0)
+    for q in range(N):
+        tref[q] = t_now
+        Tref[q] = Tr[q]
+        st = int(noise[r, NOISE_THIN, q])
+        if st == TH_PENDING or st == TH_ACCEPTED:
+            th_st[q] = st
+            th_at[q] = noise[r, NOISE_THIN_SF, q]
+            th_gl[q] = noise[r, NOISE_THIN_SIG, q]
+        else:
+            s_new, th_gl[q] = _candidate(Vr[q], Tr[q], A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q],
+                                         eps[q], lev[q], C)
+            th_at[q] = t_now + s_new
+            th_st[q] = TH_PENDING
+        nh = heap_push(hk, hi, nh, th_at[q], q)
+    V = 0.0
+    W1 = 0.0
+    W2 = 0.0
+    for q in range(N):
+        if Vr[q]:
+            t1[q] = Tref[q] - (f[q] + G * Pc) / Kk
+            t2[q] = t1[q] * t1[q]
+            W1 += t1[q]
+            W2 += t2[q]
+        else:
+            d = b[q] - A * Tref[q]
+            t1[q] = 0.0
+            t2[q] = d * d
+            V += t2[q]
+    rmax = max(A, Kk)
+
+    zero_steps = 0
+    while t_now < t_stop:
+        if (record_events and ev_count[r] + 1 > ev_cap) or (fold_events and fold_room(r, fold) < 1):
+            counts[r, CNT_STATUS] = BUFFER_FULL
+            break
+        if rmax * ((t_now - tb) + tc) > REBASE:
+            # Store every valve now (the accumulator restarted around P now) and rebuild the
+            # sums from the stored states: their terms all start at 1 again.
+            for q in range(N):
+                d = (t_now - tref[q]) + (tc - cref[q])
+                if Vr[q]:
+                    Tref[q] = _open_temp(Tref[q], d, Yref[q], Y, Kk, G, f[q], Pc)
+                else:
+                    Tref[q] = temp_closed(Tref[q], A, b[q], d)
+                tref[q] = t_now
+                cref[q] = tc
+                Yref[q] = 0.0
+            Y = 0.0
+            Pc = Pn
+            tb = t_now + tc
+            V = 0.0
+            W1 = 0.0
+            W2 = 0.0
+            for q in range(N):
+                if Vr[q]:
+                    t1[q] = Tref[q] - (f[q] + G * Pc) / Kk
+                    t2[q] = t1[q] * t1[q]
+                    W1 += t1[q]
+                    W2 += t2[q]
+                else:
+                    d = b[q] - A * Tref[q]
+                    t1[q] = 0.0
+                    t2[q] = d * d
+                    V += t2[q]
+            qstats[r, 1] += 1
+        Pinf = (beta + msum) / alpha
+        dP = Pn - Pinf
+        q = hi[0]
+        s_q = (th_at[q] - t_now) - tc
+        step = s_q
+        switching = True
+        if t_now + step > t_stop:
+            step = t_stop - t_now
+            switching = False
+        if sample_dt > 0.0:
+            step, cut = step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x,
+                                                sm_count)
+            if cut:
+                switching = False
+        if switching and th_st[q] == TH_PENDING:
+            # Decide the candidate from the state and the speed at it (no time passes).
+            e_p = math.exp(-alpha * s_q)
+            Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s_q, False)
+            Ps = Pinf + dP * e_p
+            h = G * (Ps - Pc - Kk * Ys)
+            el = (t_now - tb) + (tc + s_q)
+            ek = math.exp(-Kk * el)
+            ea = math.exp(-A * el)
+            dPs = alpha * dP * e_p
+            S = (ea * ea * V + n_open * h * h - 2.0 * h * Kk * ek * W1 + Kk * Kk * ek * ek * W2
+                 + dPs * dPs)
+            c = math.sqrt(S) if S > 0.0 else 0.0
+            d = (t_now - tref[q]) + (tc - cref[q]) + s_q
+            qstats[r, 0] += 1
+            if Vr[q]:
+                Tq = _open_temp(Tref[q], d, Yref[q], Ys, Kk, G, f[q], Pc)
+                gap = Tq - (Tl[q] - eps[q])
+                if gap <= 0.0 or th_gl[q] <= 0.0:
+                    keep = True  # at the forced point (rounding)
+                elif gap > 2.0 * eps[q]:
+                    keep = False  # above the band: no rate
+                else:
+                    keep = uniform01(rs) * gap * C < c * th_gl[q]
+            else:
+                Tq = temp_closed(Tref[q], A, b[q], d)
+                keep = uniform01(rs) * C < c
+            if not keep:
+                s_new, th_gl[q] = _candidate(Vr[q], Tq, A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q],
+                                             eps[q], exponential(rs), C)
+                th_at[q] = th_at[q] + s_new
+                q, nh = heap_pop(hk, hi, nh)
+                nh = heap_push(hk, hi, nh, th_at[q], q)
+                continue
+            th_st[q] = TH_ACCEPTED
+
+        if sample_dt > 0.0:
+            inclusive = (not switching) and t_now + step >= t_end
+            while True:
+                tau = t0 + counts[r, CNT_KSAMPLE] * sample_dt
+                if tau > t_now + step or (tau == t_now + step and not inclusive):
+                    break
+                if sm_count[r] >= sm_x.shape[1]:
+                    counts[r, CNT_STATUS] = BUFFER_FULL
+                    break
+                s = tau - t_now
+                Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s, False)
+                k_s = sm_count[r]
+                for p in range(N):
+                    d = (t_now - tref[p]) + (tc - cref[p]) + s
+                    if Vr[p]:
+                        sm_x[r, k_s, p] = _open_temp(Tref[p], d, Yref[p], Ys, Kk, G, f[p], Pc)
+                    else:
+                        sm_x[r, k_s, p] = temp_closed(Tref[p], A, b[p], d)
+                    sm_v[r, k_s, p] = Vr[p]
+                sm_x[r, k_s, N] = Pinf + dP * math.exp(-alpha * s)
+                sm_count[r] = k_s + 1
+                counts[r, CNT_KSAMPLE] += 1
+
+        # Advance the accumulator, P and the clock over the step.
+        if step > 0.0:
+            Y = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, step, False)
+            Pn = Pinf + dP * math.exp(-alpha * step)
+        if not switching:
+            t_new = t_stop if step == t_stop - t_now else t_now + step
+            tc += step - (t_new - t_now)
+            t_now = t_new
+            if counts[r, CNT_STATUS] == BUFFER_FULL:
+                break
+            continue
+        if step == 0.0:
+            zero_steps += 1
+            if zero_steps > MAX_ZERO_STEPS_PER_CASE * N + 4:
+                counts[r, CNT_STATUS] = ZENO
+                break
+        else:
+            zero_steps = 0
+        t_new = t_now + step
+        bb = t_new - t_now
+        tc += (t_now - (t_new - bb)) + (step - bb)  # TwoSum: the rounding error of t_new
+        t_now = t_new
+
+        # The switching of q at t_now.
+        q, nh = heap_pop(hk, hi, nh)
+        d = (t_now - tref[q]) + (tc - cref[q])
+        if Vr[q]:
+            Tq = _open_temp(Tref[q], d, Yref[q], Y, Kk, G, f[q], Pc)
+        else:
+            Tq = temp_closed(Tref[q], A, b[q], d)
+        v = 1 - Vr[q]
+        Vr[q] = v
+        msum += m[q] if v else -m[q]
+        if msum < 0.0:
+            msum = 0.0
+        counts[r, CNT_J] += 1
+        U = _new_level(CLOCK_ARCLENGTH, METHOD_EXACT, eps[q], rs)
+        lev[q] = U
+        tref[q] = t_now
+        cref[q] = tc
+        Tref[q] = Tq
+        Yref[q] = Y
+        w = (t_now - tb) + tc
+        if v:
+            V -= t2[q]
+            n_open += 1
+            t1[q] = (Tq - (f[q] + G * Pc) / Kk - G * Y) * math.exp(Kk * w)
+            t2[q] = t1[q] * t1[q]
+            W1 += t1[q]
+            W2 += t2[q]
+        else:
+            W1 -= t1[q]
+            W2 -= t2[q]
+            n_open -= 1
+            t1[q] = 0.0
+            dq = (b[q] - A * Tq) * math.exp(A * w)
+            t2[q] = dq * dq
+            V += t2[q]
+        if n_open == 0:
+            W1 = 0.0
+            W2 = 0.0
+        s_new, th_gl[q] = _candidate(v, Tq, A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q], eps[q],
+                                     U, C)
+        th_at[q] = t_now + (tc + s_new)
+        th_st[q] = TH_PENDING
+        nh = heap_push(hk, hi, nh, th_at[q], q)
+        qstats[r, 2] += 1
+        qstats[r, 3] += n_open
+        if record_events:
+            if record_states:
+                for p in range(N):
+                    if p == q:
+                        xs[p] = Tq
+                        continue
+                    dp = (t_now - tref[p]) + (tc - cref[p])
+                    if Vr[p]:
+                        xs[p] = _open_temp(Tref[p], dp, Yref[p], Y, Kk, G, f[p], Pc)
+                    else:
+                        xs[p] = temp_closed(Tref[p], A, b[p], dp)
+            record_event(r, t_now, counts[r, CNT_J], np.int64(q), Vr[q], stage, xs, Pn,
+                         record_states, ev_real, ev_int, ev_count)
+        elif fold_events:
+            fold_event(r, t_now, np.int64(q), Vr[q], Pn if record_states else t_now, fold)
+
+    # Write the lazily held states and the candidates back.
+    for q in range(N):
+        d = (t_now - tref[q]) + (tc - cref[q])
+        if Vr[q]:
+            Tr[q] = _open_temp(Tref[q], d, Yref[q], Y, Kk, G, f[q], Pc)
+        else:
+            Tr[q] = temp_closed(Tref[q], A, b[q], d)
+        noise[r, NOISE_THIN, q] = float(th_st[q])
+        noise[r, NOISE_THIN_SF, q] = th_at[q]
+        noise[r, NOISE_THIN_SIG, q] = th_gl[q]
+    xr[N] = Pn
+    clock_state[r, CLK_T] = t_now
+    if t_now >= t_end:
+        counts[r, CNT_STATUS] = FINISHED
+
+
+def run_ensemble_queue_arc(t_stop, times, options, cs, stages, control, group, kg, x, valve,
+                           clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x,
+                           sm_v, sm_count, qstats, fold, threads=None):
+    """Advance every running trajectory to t_stop (s) with :func:`run_one_queue_arc`, on
+    ``threads`` threads (:mod:`refsync.kernels.threads`)."""
+    status = counts[:, CNT_STATUS]
+    rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
+    status[rows] = RUNNING
+    t_stop = float(t_stop)
+    args = (t_stop, times, options, cs, stages, control, group, kg, x, valve, clock_state,
+            counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, qstats, fold)
+    for_each_trajectory(lambda r: run_one_queue_arc(r, *args), rows, threads)
