@@ -289,7 +289,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                     keep = uniform01(rs) * gap * C < c * th_gl[q]
             else:
                 Tq = temp_closed(Tref[q], A, b[q], d)
-                keep = uniform01(rs) * C < c
+                # at its forced point (rounding) it switches; else with probability c / C
+                keep = Tq >= Tu[q] + eps[q] or uniform01(rs) * C < c
             if not keep:
                 s_new, th_gl[q] = _candidate(Vr[q], Tq, A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q],
                                              eps[q], exponential(rs), C)
