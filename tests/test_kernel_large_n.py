@@ -137,11 +137,15 @@ def test_threads_give_identical_events(monkeypatch):
     assert one.events.equals(two.events)
 
 
-def test_arclength_clock_uses_the_dense_kernel(monkeypatch):
-    """Beyond SMALL_MAX_CASES arclength takes the dense kernel and time the event queue; at
-    N = 2 the small-N kernels (kernels/small.py, kernels/small_clock.py)."""
+def test_the_clocks_kernels(monkeypatch):
+    """Beyond SMALL_MAX_CASES every clock takes the event queue (arclength: kernels/
+    queue_arc.py) where the cases share their rates, and arclength the dense kernel where
+    they do not (the store preset); at N = 2 the small-N kernels (kernels/small.py,
+    kernels/small_clock.py)."""
     monkeypatch.setattr(S, "KERNEL", "auto")
     for plant, kernels in ((refsync.preset("physical", n_cases=S.SMALL_MAX_CASES + 1),
+                            {"arclength": "queue", "time": "queue", "distance": "queue"}),
+                           (refsync.preset("store"),
                             {"arclength": "dense", "time": "queue", "distance": "queue"}),
                            (refsync.preset("paper"), {"arclength": "small_clock",
                                                       "time": "small_clock",

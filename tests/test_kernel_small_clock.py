@@ -46,8 +46,12 @@ from test_kernel_small import _packed, hetero_plant  # noqa: E402
 from test_noise_clocks import _heterogeneous, _turning_plant, integrated_hazards  # noqa: E402
 
 ALPHA = 1e-3  # per KS test: the false-failure rate for a random seed
-# The kernel that runs each clock beyond SMALL_MAX_CASES (and when the event queue is forced).
-LARGE_N_KERNEL = {"time": "queue", "arclength": "dense"}
+# The kernel that runs each clock beyond SMALL_MAX_CASES (and when the event queue is forced)
+# on a plant whose cases share their rates (the physical preset grown, the paper preset);
+# arclength takes the dense kernel where they differ (the store preset: kernels/queue_arc.py,
+# eligible).
+LARGE_N_KERNEL = {"time": "queue", "arclength": "queue"}
+DISTINCT_RATES_KERNEL = {"time": "queue", "arclength": "dense"}
 # The reference of the comparisons in law: the dense kernel, which integrates the hazard
 # (Chebyshev product integration) instead of thinning it, as this kernel and, under the time
 # clock, the event queue do.
@@ -106,7 +110,7 @@ def test_dispatch(monkeypatch):
             LARGE_N_KERNEL[clock]
         store = refsync.preset("store")
         assert kernel_of(store, [spread_start(store)], NoiseSpec(0.1, clock=clock)) == \
-            LARGE_N_KERNEL[clock]
+            DISTINCT_RATES_KERNEL[clock]
         assert kernel_of(paper, init, NoiseSpec(0.2, clock=clock, method="sampled",
                                                 dt=1.0)) == "dense"
         monkeypatch.setattr(S, "KERNEL", "small")  # forced: any N
