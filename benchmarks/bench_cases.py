@@ -20,6 +20,7 @@ comparison.
                                                 # events? and the two times (half a minute)
     python benchmarks/bench_cases.py --clock time   # the time clock (N <= 6: kernels/
                                                 # small_clock.py; beyond: the event queue)
+    python benchmarks/bench_cases.py --clock arclength   # (beyond N = 6: kernels/queue_arc.py)
 """
 from __future__ import annotations
 
@@ -102,8 +103,8 @@ def main(argv=None):
                     help="only compare the two kernels' events at N = 1000 over 4e4 s")
     ap.add_argument("--eps", type=float, default=0.1, help="noise half-width, degrees C")
     ap.add_argument("--clock", choices=("distance", "time", "arclength"), default="distance",
-                    help="noise clock (beyond N = 6: time runs the event queue, arclength the "
-                         "dense kernel)")
+                    help="noise clock (beyond N = 6 the event queue runs them all; arclength "
+                         "on plants whose cases share their rates, kernels/queue_arc.py)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="timed runs per row (the fastest is kept)")
     ap.add_argument("--json", metavar="FILE", help="write the rows as JSON")

@@ -17,9 +17,15 @@ kernel and wrap its output arrays in result objects. Modules:
     The event-queue simulation kernel (cost per event independent of N) and its binary heaps;
     ``queue.run_one_queue_distance_norack`` is the same kernel compiled without the time
     clock and the rack, for a quicker first compile where a run cannot reach them.
+``queue_arc``
+    The event-queue kernel of the ``arclength`` clock (every valve thinned against a global
+    speed bound, the speed at a candidate in O(1) from per-group sums), for plants whose
+    cases share their rates a, k and g (``queue_arc.eligible``).
 ``small``
     The small-N simulation kernel (a scan over the cases at every event; N <= 6, distance
     clock, no rack, no remedy), the fastest at N = 2.
+``small_clock``
+    The small-N kernel of the ``time`` and ``arclength`` clocks (thinning of the hazard).
 ``threads``
     Trajectories on several cores: the per-trajectory ``nogil`` kernels called from Python
     threads (no ``prange`` wrappers: they cost as much cold compilation as the kernel).

@@ -68,9 +68,11 @@ Per-trajectory state (row r)
            point, s after the trajectory's clock), NOISE_THIN_SIG (the candidate's distance
            before it, s) and NOISE_THIN_RHO (the dominating intensity's constant: 1 / (rho
            sigma) is its rate, 1/s); the event-queue kernel (:mod:`refsync.kernels.queue`)
-           keeps an open valve's thinning under the time clock in NOISE_THIN (0 none, 1 a
-           candidate pending, 2 accepted), NOISE_THIN_SF (the candidate's time, s on the
-           trajectory's clock) and NOISE_THIN_SIG (the bound's gap there, degrees C).
+           keeps an open valve's thinning under the time clock (and
+           :mod:`refsync.kernels.queue_arc` every valve's under the arclength clock) in
+           NOISE_THIN (0 none, 1 a candidate pending, 2 accepted), NOISE_THIN_SF (the
+           candidate's time, s on the trajectory's clock) and NOISE_THIN_SIG (the bound's
+           gap there, degrees C; -1 for a closed valve under arclength: its gap is exact).
 ``rng``    uint64 [n, 4]: xoshiro256** states.
 
 Buffers (flushed by the driver when full)
