@@ -196,6 +196,17 @@ def _per_event(res, plant, j_max, eps=None):
     return {k: (ev["t"].to_numpy()[j == k], u[j == k]) for k in range(1, j_max + 1)}
 
 
+def assert_same_law(a_run, b_run, plant, n, j_max, eps=None):
+    """Two-sample KS at ALPHA of the j-th noisy switching's time and offset, j <= j_max, of
+    two runs of n iid trajectories (see above)."""
+    a, b = _per_event(a_run, plant, j_max, eps), _per_event(b_run, plant, j_max, eps)
+    for j in range(1, j_max + 1):
+        assert len(a[j][0]) > 0.95 * n and len(b[j][0]) > 0.95 * n, j
+        for what, x, y in (("time", a[j][0], b[j][0]), ("offset", a[j][1], b[j][1])):
+            p = stats.ks_2samp(x, y).pvalue
+            assert p > ALPHA, f"event {j}, {what}: KS p = {p:.3g}"
+
+
 @pytest.mark.parametrize("setting", sorted(TIME_LAW_SETTINGS))
 def test_time_clock_same_law_as_dense(setting, monkeypatch):
     """H0: under the time clock the j-th switching's time and offset have the same law in
@@ -206,12 +217,7 @@ def test_time_clock_same_law_as_dense(setting, monkeypatch):
     init = init or [spread_start(plant)]
     queue = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", n=n, seed=101)
     dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, clock="time", n=n, seed=202)
-    a, b = _per_event(queue, plant, j_max, eps), _per_event(dense, plant, j_max, eps)
-    for j in range(1, j_max + 1):
-        assert len(a[j][0]) > 0.95 * n and len(b[j][0]) > 0.95 * n, j
-        for what, x, y in (("time", a[j][0], b[j][0]), ("offset", a[j][1], b[j][1])):
-            p = stats.ks_2samp(x, y).pvalue
-            assert p > ALPHA, f"event {j}, {what}: KS p = {p:.3g}"
+    assert_same_law(queue, dense, plant, n, j_max, eps)
     u = _offsets(queue.events, plant)
     e = np.broadcast_to(np.asarray(eps, dtype=float), (plant.n_cases,))[
         queue.events["case"].to_numpy() - 1]
@@ -258,10 +264,14 @@ def test_time_clock_integrated_hazard_is_exponential(monkeypatch):
     eps = (0.1, 0.2, 0.3, 0.15)
     res = run(plant, 6e4, [spread_start(plant)], "queue", monkeypatch, eps=eps, clock="time",
               n=2, seed=31)
-    lams = integrated_hazards(plant, res, np.asarray(eps), "time")
-    assert len(lams) == 8
+    assert_exponential(integrated_hazards(plant, res, np.asarray(eps), "time"), 8)
+
+
+def assert_exponential(lams, groups, at_least=300):
+    """One-sample KS against Exp(1) at ALPHA of each (case, facet)'s integrated hazards."""
+    assert len(lams) == groups
     for (case, valve), lam in sorted(lams.items()):
-        assert len(lam) >= 300, (case, valve, len(lam))
+        assert len(lam) >= at_least, (case, valve, len(lam))
         p = stats.kstest(lam, "expon").pvalue
         assert p > ALPHA, f"case {case}, {'opening' if valve else 'closing'}: KS p = {p:.3g}"
 

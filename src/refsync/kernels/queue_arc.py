@@ -107,6 +107,28 @@ def _candidate(valve_q, T, a, b, k, g, f, Pstar, Tl, Tu, eps, E, C):
     return closed_time_switch(T, a, b, Tu, eps, E / C), -1.0
 
 
+@callee(cache=True)
+def _speed_sums(Vr, Tref, b, f, a, k, g, Pc, t1, t2):
+    """The speed sums (V, W_1, W_2) of every valve stored at the sums' base time (so each
+    term's exponential is 1), and each valve's own terms in t1, t2 (see the module
+    docstring): a closed valve's squared rate D^2, an open one's Z and Z^2."""
+    V = 0.0
+    W1 = 0.0
+    W2 = 0.0
+    for q in range(Vr.shape[0]):
+        if Vr[q]:
+            t1[q] = Tref[q] - (f[q] + g * Pc) / k
+            t2[q] = t1[q] * t1[q]
+            W1 += t1[q]
+            W2 += t2[q]
+        else:
+            d = b[q] - a * Tref[q]
+            t1[q] = 0.0
+            t2[q] = d * d
+            V += t2[q]
+    return V, W1, W2
+
+
 @njit(cache=True, nogil=True, no_cfunc_wrapper=True)
 def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg, x, valve,
                       clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
@@ -198,20 +220,7 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
             th_at[q] = t_now + s_new
             th_st[q] = TH_PENDING
         nh = heap_push(hk, hi, nh, th_at[q], q)
-    V = 0.0
-    W1 = 0.0
-    W2 = 0.0
-    for q in range(N):
-        if Vr[q]:
-            t1[q] = Tref[q] - (f[q] + G * Pc) / Kk
-            t2[q] = t1[q] * t1[q]
-            W1 += t1[q]
-            W2 += t2[q]
-        else:
-            d = b[q] - A * Tref[q]
-            t1[q] = 0.0
-            t2[q] = d * d
-            V += t2[q]
+    V, W1, W2 = _speed_sums(Vr, Tref, b, f, A, Kk, G, Pc, t1, t2)
     rmax = max(A, Kk)
 
     zero_steps = 0
@@ -234,20 +243,7 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
             Y = 0.0
             Pc = Pn
             tb = t_now + tc
-            V = 0.0
-            W1 = 0.0
-            W2 = 0.0
-            for q in range(N):
-                if Vr[q]:
-                    t1[q] = Tref[q] - (f[q] + G * Pc) / Kk
-                    t2[q] = t1[q] * t1[q]
-                    W1 += t1[q]
-                    W2 += t2[q]
-                else:
-                    d = b[q] - A * Tref[q]
-                    t1[q] = 0.0
-                    t2[q] = d * d
-                    V += t2[q]
+            V, W1, W2 = _speed_sums(Vr, Tref, b, f, A, Kk, G, Pc, t1, t2)
             qstats[r, 1] += 1
         Pinf = (beta + msum) / alpha
         dP = Pn - Pinf
