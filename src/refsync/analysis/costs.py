@@ -58,7 +58,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import exprel
 
 from .. import validation as v
 from ..model.parameters import Plant
@@ -85,15 +84,24 @@ SWEEP_METRICS = ("starts_per_day", "stage_changes_per_day", "mean_stages", "pres
                  "share_all_open")  # shares in [0, 1] (their intervals are clipped to it)
 
 
+def _exprel(x):
+    """scipy.special.exprel, imported when first needed: a sweep imports this module for
+    its metric names (``SWEEP_METRICS``) before its chunks start, and scipy.special takes
+    0.2 s to import there, with the second core idle; a prevalence chunk imports it at its
+    end (the confidence interval), while the other chunk's kernel runs."""
+    from scipy.special import exprel
+    return exprel(x)
+
+
 def _phi(r, t):
     """(1 - e^{-r t}) / r, t at r = 0 (elementwise, r >= 0)."""
-    return t * exprel(-r * t)
+    return t * _exprel(-r * t)
 
 
 def _psi(k, r, t):
     """int_0^t e^{-k (t - u)} e^{-r u} du, stable for k ~ r."""
     lo = np.minimum(k, r)
-    return np.exp(-lo * t) * t * exprel(-np.abs(k - r) * t)
+    return np.exp(-lo * t) * t * _exprel(-np.abs(k - r) * t)
 
 
 class _Intervals:
