@@ -237,16 +237,23 @@ def test_time_clock_comparison_detects_a_wrong_law(monkeypatch):
     assert stats.ks_2samp(a[2][1], b[2][1]).pvalue < 1e-6
 
 
-@pytest.mark.parametrize("n_cases,eps,t_end", [(None, 0.1, 2e4), (10, 0.2, 5e3), (50, 0.1, 2e3)])
-def test_time_clock_does_not_depend_on_the_cuts(n_cases, eps, t_end, monkeypatch):
+@pytest.mark.parametrize("n_cases,eps,t_end,high_p", [(None, 0.1, 2e4, False),
+                                                       (10, 0.2, 5e3, False),
+                                                       (50, 0.1, 2e3, False),
+                                                       (10, 0.2, 3e3, True)])
+def test_time_clock_does_not_depend_on_the_cuts(n_cases, eps, t_end, high_p, monkeypatch):
     """The queue's time clock draws at points of time taken in time order (a candidate, its
-    uniform, the next target), so a run cut into many kernel calls (small event buffers,
-    progress chunks) gives the events of one call, to rounding, as the dense kernel does."""
+    uniform, the next target), with bounds on the pressure range of the run's first call
+    (``high_p``: P starts at twice the modes' range and falls into it), so a run cut into
+    many kernel calls (small event buffers, progress chunks) gives the events of one call,
+    to rounding, as the dense kernel does."""
     if n_cases is None:
         plant, init = refsync.preset("paper"), [[1.0, 3.0, 0.5]]
     else:
         plant = hetero_plant(n_cases)
         init = [spread_start(plant)]
+        if high_p:
+            init[0][-1] = 2.0 * (plant.beta + plant.as_arrays()["m"].sum()) / plant.alpha
     whole = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time")
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     chunked = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", progress=True)

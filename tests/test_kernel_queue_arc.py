@@ -88,16 +88,21 @@ def test_integrated_hazard_is_exponential(monkeypatch):
     assert_exponential(integrated_hazards(plant, res, np.asarray(eps), "arclength"), 8)
 
 
-@pytest.mark.parametrize("n_cases,t_end", [(None, 2e4), (10, 5e3), (50, 2e3)])
-def test_does_not_depend_on_the_cuts(n_cases, t_end, monkeypatch):
-    """Draws at points of time in time order, candidates kept between calls: a run cut into
-    many kernel calls (small event buffers, progress chunks, samples) gives the events and
-    samples of one call, to rounding."""
+@pytest.mark.parametrize("n_cases,t_end,high_p", [(None, 2e4, False), (10, 5e3, False),
+                                                   (50, 2e3, False), (10, 3e3, True)])
+def test_does_not_depend_on_the_cuts(n_cases, t_end, high_p, monkeypatch):
+    """Draws at points of time in time order, candidates kept between calls (with the speed
+    bound they were drawn with: ``high_p`` starts P at twice the modes' range, so that the
+    bound shrinks from call to call while P falls into it): a run cut into many kernel calls
+    (small event buffers, progress chunks, samples) gives the events and samples of one
+    call, to rounding."""
     if n_cases is None:
         plant, init = refsync.preset("paper"), [[1.0, 3.0, 0.5]]
     else:
         plant = hetero_plant(n_cases)
         init = [spread_start(plant)]
+        if high_p:
+            init[0][-1] = 2.0 * (plant.beta + plant.as_arrays()["m"].sum()) / plant.alpha
     whole = run(plant, t_end, init, "queue", monkeypatch, sample_dt=7.0)
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     monkeypatch.setattr(S, "SAMPLES_PER_CALL", 64)

@@ -53,7 +53,10 @@ Per-trajectory state (row r)
 ``clock``  float64 [n, CLK_COLS]: CLK_T (hybrid time, s), CLK_TIMER (s since the last stage
            change, +inf before the first), lockout: CLK_OPEN_LAST (time of the last valve
            opening, s, -inf before the first) and CLK_OPEN_OTHER (time of the last opening of
-           a case other than that one).
+           a case other than that one); the thinning of the event queue's time and arclength
+           clocks: CLK_P_LO, CLK_P_HI (bar, the pressure range its bounds hold on, fixed at
+           the run's first call, so that a run cut into calls draws the same candidates; 0 and
+           0 before it).
 ``counts`` int64 [n, CNT_COLS]: CNT_J (jumps), CNT_STAGES (stages running), CNT_KSAMPLE (next
            sample index), CNT_STATUS (RUNNING, FINISHED, BUFFER_FULL, ZENO), lockout:
            CNT_OPEN_CASE (0-based case of the last opening, -1 before the first).
@@ -72,7 +75,8 @@ Per-trajectory state (row r)
            :mod:`refsync.kernels.queue_arc` every valve's under the arclength clock) in
            NOISE_THIN (0 none, 1 a candidate pending, 2 accepted), NOISE_THIN_SF (the
            candidate's time, s on the trajectory's clock) and NOISE_THIN_SIG (the bound's
-           gap there, degrees C; -1 for a closed valve under arclength: its gap is exact).
+           gap there, degrees C; under arclength that over the speed bound C, and -1 / C for
+           a closed valve, whose gap is exact).
 ``rng``    uint64 [n, 4]: xoshiro256** states.
 
 Buffers (flushed by the driver when full)
@@ -104,8 +108,8 @@ RUN_T0, RUN_T_END, RUN_DT, RUN_SAMPLE_DT = 0, 1, 2, 3
 OPT_METHOD, OPT_CLOCK, OPT_RECORD_EVENTS, OPT_RECORD_STATES, OPT_FOLD = 0, 1, 2, 3, 4
 OPT_COLS = 5
 
-CLK_T, CLK_TIMER, CLK_OPEN_LAST, CLK_OPEN_OTHER = 0, 1, 2, 3
-CLK_COLS = 4
+CLK_T, CLK_TIMER, CLK_OPEN_LAST, CLK_OPEN_OTHER, CLK_P_LO, CLK_P_HI = 0, 1, 2, 3, 4, 5
+CLK_COLS = 6
 CNT_J, CNT_STAGES, CNT_KSAMPLE, CNT_STATUS, CNT_OPEN_CASE = 0, 1, 2, 3, 4
 CNT_COLS = 5
 NOISE_LEV, NOISE_LAM, NOISE_AUX, NOISE_BAND, NOISE_WAIT = 0, 1, 2, 3, 4

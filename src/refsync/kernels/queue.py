@@ -81,7 +81,8 @@ from .ensemble import (BUFFER_FULL, CLOCK_ARCLENGTH, CLOCK_DISTANCE, CLOCK_TIME,
                        lock_free_time, lock_is_free, lock_record_opening, record_event,
                        samples_before, step_within_sample_room)
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
-                     CASE_TU, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS,
+                     CASE_TU, CLK_P_HI, CLK_P_LO, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE,
+                     CNT_STAGES, CNT_STATUS,
                      CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, CTRL_REM_LEVEL, CTRL_REM_OVER,
                      CTRL_REMEDY, NOISE_BAND, NOISE_LAM, NOISE_LEV, NOISE_THIN,
                      NOISE_THIN_SF, NOISE_THIN_SIG, NOISE_WAIT, OPT_CLOCK,
@@ -366,10 +367,17 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
     if not w > 0.0:
         w = 1e-3 * (Pg_hi - Pg_lo) + 1e-12
     if thin:
-        span = 1e-12 * (abs(Pg_lo) + abs(Pg_hi) + 1.0)
+        # The thinning's range: the first call's (P moves into the modes' range and stays),
+        # so that the bounds, hence the draws, do not depend on how a run is cut into calls.
+        if not clock_state[r, CLK_P_HI] > clock_state[r, CLK_P_LO]:
+            clock_state[r, CLK_P_LO] = Pg_lo
+            clock_state[r, CLK_P_HI] = Pg_hi
+        th_lo = clock_state[r, CLK_P_LO]
+        th_hi = clock_state[r, CLK_P_HI]
+        span = 1e-12 * (abs(th_lo) + abs(th_hi) + 1.0)
         for q in range(N):
             th_ok[q] = eps[q] > 0.0 and k[q] > 0.0
-            pstar[q] = Pg_hi + span if g[q] < 0.0 else Pg_lo - span
+            pstar[q] = th_hi + span if g[q] < 0.0 else th_lo - span
 
     # Closed valves into their heap; open valves counted per group (bounded at the reset).
     # The heap sizes are int64 from the start, not the constant 0, and the rack's events below

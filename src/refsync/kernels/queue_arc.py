@@ -59,7 +59,8 @@ from .flows import temp_closed
 from .hazard import closed_time_switch
 from .heap import heap_pop, heap_push
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
-                     CASE_TU, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STAGES, CNT_STATUS, NOISE_LEV,
+                     CASE_TU, CLK_P_HI, CLK_P_LO, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STAGES,
+                     CNT_STATUS, NOISE_LEV,
                      NOISE_THIN, NOISE_THIN_SF, NOISE_THIN_SIG, OPT_FOLD, OPT_RECORD_EVENTS,
                      OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END, STAGE_ALPHA,
                      STAGE_BETA)
@@ -100,11 +101,15 @@ def eligible(cases: np.ndarray, stages: np.ndarray, remedy, x: np.ndarray) -> bo
 
 @callee(cache=True)
 def _candidate(valve_q, T, a, b, k, g, f, Pstar, Tl, Tu, eps, E, C):
-    """A valve's next candidate from its state T (degrees C) with the target E: (s after the
-    state, the gap bound there for an open valve; -1 for a closed one, whose gap is exact)."""
+    """A valve's next candidate from its state T (degrees C) with the target E and the speed
+    bound C: (s after the state, the acceptance's factor). An open valve's is the gap bound
+    there divided by C (a candidate is kept with probability c factor / gap), a closed
+    one's -1 / C (kept with probability -c factor: its gap is exact). C travels with the
+    candidate: a later call's bound may be smaller (P started outside the modes' range)."""
     if valve_q:
-        return _thin_start(T, k, g, f, Pstar, Tl, eps, E / C)
-    return closed_time_switch(T, a, b, Tu, eps, E / C), -1.0
+        s, gap_low = _thin_start(T, k, g, f, Pstar, Tl, eps, E / C)
+        return s, gap_low / C
+    return closed_time_switch(T, a, b, Tu, eps, E / C), -1.0 / C
 
 
 @callee(cache=True)
@@ -172,7 +177,7 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     Yref = np.zeros(N)         # open: the accumulator at tref
     th_st = np.zeros(N, dtype=np.int64)
     th_at = np.full(N, INF)    # candidate (absolute s)
-    th_gl = np.zeros(N)        # open: the gap bound there (degrees C); closed: -1
+    th_gl = np.zeros(N)        # the acceptance's factor (_candidate)
     hk = np.empty(N)           # the heap of candidates
     hi = np.empty(N, dtype=np.int64)
     t1 = np.zeros(N)           # each valve's terms in the speed sums
@@ -187,8 +192,13 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
         if Vr[q]:
             msum += m[q]
             n_open += 1
-    P_lo = min(Pn, beta / alpha)
-    P_hi = max(Pn, (beta + msum_all) / alpha)
+    # The range of the run's first call (P moves into the modes' range and stays): the
+    # bounds, hence the draws, do not depend on how a run is cut into calls.
+    if not clock_state[r, CLK_P_HI] > clock_state[r, CLK_P_LO]:
+        clock_state[r, CLK_P_LO] = min(Pn, beta / alpha)
+        clock_state[r, CLK_P_HI] = max(Pn, (beta + msum_all) / alpha)
+    P_lo = clock_state[r, CLK_P_LO]
+    P_hi = clock_state[r, CLK_P_HI]
     span = 1e-12 * (abs(P_lo) + abs(P_hi) + 1.0)
     Pstar = P_hi + span if G < 0.0 else P_lo - span
     C2 = (alpha * (P_hi - P_lo)) ** 2
@@ -282,11 +292,11 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                 elif gap > 2.0 * eps[q]:
                     keep = False  # above the band: no rate
                 else:
-                    keep = uniform01(rs) * gap * C < c * th_gl[q]
+                    keep = uniform01(rs) * gap < c * th_gl[q]
             else:
                 Tq = temp_closed(Tref[q], A, b[q], d)
                 # at its forced point (rounding) it switches; else with probability c / C
-                keep = Tq >= Tu[q] + eps[q] or uniform01(rs) * C < c
+                keep = Tq >= Tu[q] + eps[q] or uniform01(rs) < -c * th_gl[q]
             if not keep:
                 s_new, th_gl[q] = _candidate(Vr[q], Tq, A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q],
                                              eps[q], exponential(rs), C)
