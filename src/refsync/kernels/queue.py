@@ -41,7 +41,7 @@ law (``tests/test_kernel_large_n.py``).
 :func:`refsync.kernels.hazard.closed_time_switch`, computed when it closes (its temperature
 does not involve P). An open valve (eps > 0, k > 0, no rack, no remedy) is **thinned**
 (Lewis and Shedler; :func:`_thin_start`): with P frozen at the pressure of the plant's whole
-range [beta, beta + sum m] / alpha (and P now) that cools fastest, the frozen flow bounds its
+range [beta, beta + sum m] / alpha (and P at the run's start) that cools fastest, the frozen flow bounds its
 temperature from below for all later times, whatever the other valves do, so 1 / gap_low
 (gap to the forced point T_l - eps) dominates its rate 1 / gap in the band and 0 above it,
 with a closed-form inverse of its integral. The valve waits in the open heap keyed by its

@@ -11,7 +11,7 @@ speed is evaluated only at a candidate, in O(1):
 
 * **A speed bound for all later times.** On the plants this kernel runs (see
   :func:`eligible`) every temperature stays in its band [T_l - eps, T_u + eps] and P in the
-  range [beta, beta + sum m] / alpha of its modes (and P now); the rates are affine in T and
+  range [beta, beta + sum m] / alpha of its modes (and P at the run's start); the rates are affine in T and
   P, so |T_i'| is at most its largest value at the corners and
   ``C^2 = sum_i max |T_i'|^2 + (alpha (P_hi - P_lo))^2`` bounds c^2 whatever happens
   (widened by 1e-9 relative). ``c <= C``.
