@@ -38,7 +38,8 @@ BUFFER_VALUES = 1 << 25      # all trajectories' buffers together hold at most ~
 # small-N scan (kernels/small.py; faster than the event queue up to N = 6, as fast at 7,
 # docs/performance.md), and so do those runs under the time and arclength clocks with noise
 # (kernels/small_clock.py: thinning of the hazard; otherwise the time clock runs on the event
-# queue and arclength on the dense kernel). "dense" forces the dense kernel, "queue" the event
+# queue, and arclength on the event queue's kernels/queue_arc.py where queue_arc.eligible
+# holds, else on the dense kernel). "dense" forces the dense kernel, "queue" the event
 # queue where it applies, "small" the small-N scans where they apply whatever N (tests compare
 # them). Both remedies (dither, lockout) run on the dense and event-queue kernels.
 KERNEL = "auto"
