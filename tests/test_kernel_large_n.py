@@ -237,6 +237,12 @@ def test_time_clock_comparison_detects_a_wrong_law(monkeypatch):
     assert stats.ks_2samp(a[2][1], b[2][1]).pvalue < 1e-6
 
 
+def pressure_above_range(plant):
+    """Twice the top of the modes' pressure range (beta + sum m) / alpha, bar: a start from
+    which P falls into the range over the first calls of a run."""
+    return 2.0 * (plant.beta + plant.as_arrays()["m"].sum()) / plant.alpha
+
+
 @pytest.mark.parametrize("n_cases,eps,t_end,high_p", [(None, 0.1, 2e4, False),
                                                        (10, 0.2, 5e3, False),
                                                        (50, 0.1, 2e3, False),
@@ -253,7 +259,7 @@ def test_time_clock_does_not_depend_on_the_cuts(n_cases, eps, t_end, high_p, mon
         plant = hetero_plant(n_cases)
         init = [spread_start(plant)]
         if high_p:
-            init[0][-1] = 2.0 * (plant.beta + plant.as_arrays()["m"].sum()) / plant.alpha
+            init[0][-1] = pressure_above_range(plant)
     whole = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time")
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     chunked = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", progress=True)

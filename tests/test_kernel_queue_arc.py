@@ -30,7 +30,7 @@ from refsync.noise.thickening import NoiseSpec
 from refsync.summaries import SummarySpec
 
 from test_kernel_large_n import (_per_event, assert_exponential, assert_same_law,  # noqa: E402
-                                 hetero_plant)
+                                 hetero_plant, pressure_above_range)
 from test_noise_clocks import integrated_hazards  # noqa: E402
 
 ALPHA = 1e-3
@@ -102,7 +102,7 @@ def test_does_not_depend_on_the_cuts(n_cases, t_end, high_p, monkeypatch):
         plant = hetero_plant(n_cases)
         init = [spread_start(plant)]
         if high_p:
-            init[0][-1] = 2.0 * (plant.beta + plant.as_arrays()["m"].sum()) / plant.alpha
+            init[0][-1] = pressure_above_range(plant)
     whole = run(plant, t_end, init, "queue", monkeypatch, sample_dt=7.0)
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     monkeypatch.setattr(S, "SAMPLES_PER_CALL", 64)

@@ -113,6 +113,15 @@ def _candidate(valve_q, T, a, b, k, g, f, Pstar, Tl, Tu, eps, E, C):
 
 
 @callee(cache=True)
+def _temp(valve_q, Tref, d, Yref, Y, a, b, k, g, f, Pc):
+    """A valve's temperature (degrees C) d seconds after its stored state (Tref, and Yref,
+    the open valves' accumulator then), with the accumulator Y (around Pc) at that time."""
+    if valve_q:
+        return _open_temp(Tref, d, Yref, Y, k, g, f, Pc)
+    return temp_closed(Tref, a, b, d)
+
+
+@callee(cache=True)
 def _speed_sums(Vr, Tref, b, f, a, k, g, Pc, t1, t2):
     """The speed sums (V, W_1, W_2) of every valve stored at the sums' base time (so each
     term's exponential is 1), and each valve's own terms in t1, t2 (see the module
@@ -243,10 +252,7 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
             # sums from the stored states: their terms all start at 1 again.
             for q in range(N):
                 d = (t_now - tref[q]) + (tc - cref[q])
-                if Vr[q]:
-                    Tref[q] = _open_temp(Tref[q], d, Yref[q], Y, Kk, G, f[q], Pc)
-                else:
-                    Tref[q] = temp_closed(Tref[q], A, b[q], d)
+                Tref[q] = _temp(Vr[q], Tref[q], d, Yref[q], Y, A, b[q], Kk, G, f[q], Pc)
                 tref[q] = t_now
                 cref[q] = tc
                 Yref[q] = 0.0
@@ -320,10 +326,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                 k_s = sm_count[r]
                 for p in range(N):
                     d = (t_now - tref[p]) + (tc - cref[p]) + s
-                    if Vr[p]:
-                        sm_x[r, k_s, p] = _open_temp(Tref[p], d, Yref[p], Ys, Kk, G, f[p], Pc)
-                    else:
-                        sm_x[r, k_s, p] = temp_closed(Tref[p], A, b[p], d)
+                    sm_x[r, k_s, p] = _temp(Vr[p], Tref[p], d, Yref[p], Ys, A, b[p], Kk, G,
+                                            f[p], Pc)
                     sm_v[r, k_s, p] = Vr[p]
                 sm_x[r, k_s, N] = Pinf + dP * math.exp(-alpha * s)
                 sm_count[r] = k_s + 1
@@ -355,10 +359,7 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
         # The switching of q at t_now.
         q, nh = heap_pop(hk, hi, nh)
         d = (t_now - tref[q]) + (tc - cref[q])
-        if Vr[q]:
-            Tq = _open_temp(Tref[q], d, Yref[q], Y, Kk, G, f[q], Pc)
-        else:
-            Tq = temp_closed(Tref[q], A, b[q], d)
+        Tq = _temp(Vr[q], Tref[q], d, Yref[q], Y, A, b[q], Kk, G, f[q], Pc)
         v = 1 - Vr[q]
         Vr[q] = v
         msum += m[q] if v else -m[q]
@@ -404,10 +405,7 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                         xs[p] = Tq
                         continue
                     dp = (t_now - tref[p]) + (tc - cref[p])
-                    if Vr[p]:
-                        xs[p] = _open_temp(Tref[p], dp, Yref[p], Y, Kk, G, f[p], Pc)
-                    else:
-                        xs[p] = temp_closed(Tref[p], A, b[p], dp)
+                    xs[p] = _temp(Vr[p], Tref[p], dp, Yref[p], Y, A, b[p], Kk, G, f[p], Pc)
             record_event(r, t_now, counts[r, CNT_J], np.int64(q), Vr[q], stage, xs, Pn,
                          record_states, ev_real, ev_int, ev_count)
         elif fold_events:
@@ -416,10 +414,7 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     # Write the lazily held states and the candidates back.
     for q in range(N):
         d = (t_now - tref[q]) + (tc - cref[q])
-        if Vr[q]:
-            Tr[q] = _open_temp(Tref[q], d, Yref[q], Y, Kk, G, f[q], Pc)
-        else:
-            Tr[q] = temp_closed(Tref[q], A, b[q], d)
+        Tr[q] = _temp(Vr[q], Tref[q], d, Yref[q], Y, A, b[q], Kk, G, f[q], Pc)
         noise[r, NOISE_THIN, q] = float(th_st[q])
         noise[r, NOISE_THIN_SF, q] = th_at[q]
         noise[r, NOISE_THIN_SIG, q] = th_gl[q]
