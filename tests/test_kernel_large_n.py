@@ -237,10 +237,18 @@ def test_time_clock_comparison_detects_a_wrong_law(monkeypatch):
     assert stats.ks_2samp(a[2][1], b[2][1]).pvalue < 1e-6
 
 
-def pressure_above_range(plant):
-    """Twice the top of the modes' pressure range (beta + sum m) / alpha, bar: a start from
-    which P falls into the range over the first calls of a run."""
-    return 2.0 * (plant.beta + plant.as_arrays()["m"].sum()) / plant.alpha
+def cut_test_start(n_cases, high_p=False):
+    """The plant and start of the runs cut into calls: the paper preset from (1, 3, 0.5), or
+    n_cases heterogeneous cases spread over their bands, with P (``high_p``) at twice the top
+    of the modes' pressure range (beta + sum m) / alpha, from which it falls into the range
+    over the first calls of a run."""
+    if n_cases is None:
+        return refsync.preset("paper"), [[1.0, 3.0, 0.5]]
+    plant = hetero_plant(n_cases)
+    init = [spread_start(plant)]
+    if high_p:
+        init[0][-1] = 2.0 * (plant.beta + plant.as_arrays()["m"].sum()) / plant.alpha
+    return plant, init
 
 
 @pytest.mark.parametrize("n_cases,eps,t_end,high_p", [(None, 0.1, 2e4, False),
@@ -253,13 +261,7 @@ def test_time_clock_does_not_depend_on_the_cuts(n_cases, eps, t_end, high_p, mon
     (``high_p``: P starts at twice the modes' range and falls into it), so a run cut into
     many kernel calls (small event buffers, progress chunks) gives the events of one call,
     to rounding, as the dense kernel does."""
-    if n_cases is None:
-        plant, init = refsync.preset("paper"), [[1.0, 3.0, 0.5]]
-    else:
-        plant = hetero_plant(n_cases)
-        init = [spread_start(plant)]
-        if high_p:
-            init[0][-1] = pressure_above_range(plant)
+    plant, init = cut_test_start(n_cases, high_p)
     whole = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time")
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     chunked = run(plant, t_end, init, "queue", monkeypatch, eps=eps, clock="time", progress=True)

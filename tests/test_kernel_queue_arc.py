@@ -30,7 +30,7 @@ from refsync.noise.thickening import NoiseSpec
 from refsync.summaries import SummarySpec
 
 from test_kernel_large_n import (_per_event, assert_exponential, assert_same_law,  # noqa: E402
-                                 hetero_plant, pressure_above_range)
+                                 cut_test_start, hetero_plant)
 from test_noise_clocks import integrated_hazards  # noqa: E402
 
 ALPHA = 1e-3
@@ -96,13 +96,7 @@ def test_does_not_depend_on_the_cuts(n_cases, t_end, high_p, monkeypatch):
     bound shrinks from call to call while P falls into it): a run cut into many kernel calls
     (small event buffers, progress chunks, samples) gives the events and samples of one
     call, to rounding."""
-    if n_cases is None:
-        plant, init = refsync.preset("paper"), [[1.0, 3.0, 0.5]]
-    else:
-        plant = hetero_plant(n_cases)
-        init = [spread_start(plant)]
-        if high_p:
-            init[0][-1] = pressure_above_range(plant)
+    plant, init = cut_test_start(n_cases, high_p)
     whole = run(plant, t_end, init, "queue", monkeypatch, sample_dt=7.0)
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     monkeypatch.setattr(S, "SAMPLES_PER_CALL", 64)
