@@ -51,6 +51,9 @@ kernel and wrap its output arrays in result objects. Modules:
     ``@callee``: numba's njit for helpers only compiled code calls (no CPython wrapper), and
     ``hold(...)``, which keeps numba's reference counting out of a branching helper's
     callers' loops.
+``cache_load``
+    Functions loaded from numba's on-disk cache without numba's refresh of its lowering
+    registries (0.43 s of every command's start; the first compilation refreshes them).
 ``refcounts``
     A developer's check (no compiled code): the reference counting numba left in a compiled
     function's IR (``tests/test_refcounts.py``, ``benchmarks/refcounts.py``).
@@ -134,3 +137,9 @@ if not _os.environ.get("NUMBA_CACHE_DIR"):
     import numba.core.config as _numba_config
     _numba_config.reload_config()
 
+
+# Cache loads without numba's registry refresh (0.43 s of every command's start): see
+# refsync.kernels.cache_load. Before any kernel module can load a function.
+from .cache_load import install as _install_cache_load  # noqa: E402
+
+_install_cache_load()

@@ -1,0 +1,130 @@
+"""Cache loads without numba's registry refresh (refsync/kernels/cache_load.py).
+
+Each check runs fresh Python processes (the refresh happens once per process): the first
+compiles a function into a cache folder of the test's own, the next loads it."""
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from refsync.kernels import cache_load
+
+MODULE = '''
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def allocate(n):
+    # allocates: the loaded machine code calls numba's runtime (NRT)
+    out = np.zeros(n)
+    for i in range(n):
+        out[i] = 0.5 * i
+    return out
+'''
+
+SCRIPT = '''
+import json, sys
+import refsync.kernels
+from refsync.kernels import cache_load
+import numba, numpy as np
+import cached_mod
+values = cached_mod.allocate(5).tolist()
+hits = sum(cached_mod.allocate.stats.cache_hits.values())
+linalg_after_load = "scipy.linalg" in sys.modules
+
+
+@numba.njit
+def compiled_after(a):  # lowering that the refresh brings: np.sort, np.linalg.norm (BLAS)
+    return np.linalg.norm(a) + np.sort(a)[-1]
+
+
+later = float(compiled_after(np.asarray(values)))
+print(json.dumps({"installed": cache_load.installed(), "hits": hits, "values": values,
+                  "linalg_after_load": linalg_after_load, "later": later}))
+'''
+
+
+def _run(tmp_path, opt_out=False):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    env.pop(cache_load.OPT_OUT, None)
+    if opt_out:
+        env[cache_load.OPT_OUT] = "1"
+    p = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
+                       cwd=tmp_path, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture
+def cached_module(tmp_path):
+    (tmp_path / "cached_mod.py").write_text(textwrap.dedent(MODULE))
+    first = _run(tmp_path)  # compiles and writes the cache
+    assert first["hits"] == 0
+    return tmp_path
+
+
+def test_a_load_skips_the_refresh_and_runs(cached_module):
+    out = _run(cached_module)
+    assert out["installed"] and out["hits"] == 1  # loaded from the cache, not compiled
+    assert out["values"] == [0.0, 0.5, 1.0, 1.5, 2.0]  # NRT allocated the array
+    assert not out["linalg_after_load"]  # the refresh (numba.np.linalg -> scipy.linalg) skipped
+    # a compilation after the load refreshes the registries itself
+    assert out["later"] == pytest.approx(float(np.linalg.norm(out["values"])) + 2.0)
+
+
+def test_opt_out_keeps_numbas_refresh(cached_module):
+    out = _run(cached_module, opt_out=True)
+    assert not out["installed"] and out["hits"] == 1
+    assert out["linalg_after_load"]  # numba's own load imported its registries
+    assert out["values"] == [0.0, 0.5, 1.0, 1.5, 2.0]
+
+
+KERNEL_SCRIPT = '''
+import json, sys
+import numpy as np
+import refsync
+from refsync.kernels import cache_load, small
+from refsync.noise.thickening import NoiseSpec
+res = refsync.simulate(refsync.preset("paper"), 5e3, [0.0, 1.0, 15.0],
+                       noise=NoiseSpec(epsilon=0.1), n=2, seed=3, progress=False)
+ev = res.events
+print(json.dumps({"installed": cache_load.installed(),
+                  "hits": sum(small.run_one_small.stats.cache_hits.values()),
+                  "t": np.asarray(ev["t"], float).tolist(),
+                  "T_1": np.asarray(ev["T_1"], float).tolist()}))
+'''
+
+
+def _kernel_run(opt_out):
+    env = dict(os.environ)
+    env.pop(cache_load.OPT_OUT, None)
+    if opt_out:
+        env[cache_load.OPT_OUT] = "1"
+    p = subprocess.run([sys.executable, "-c", KERNEL_SCRIPT], env=env, capture_output=True,
+                       text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_refsync_events_are_the_same_either_way():
+    """numba's own load (which also fills the cache where it is empty), then the fast one:
+    the same events to the bit."""
+    slow = _kernel_run(opt_out=True)
+    fast = _kernel_run(opt_out=False)
+    assert fast["installed"] and not slow["installed"]
+    assert fast["hits"] >= 1  # the fast path loaded the kernel
+    assert len(fast["t"]) > 10
+    assert fast["t"] == slow["t"] and fast["T_1"] == slow["T_1"]
+
+
+def test_version_guard():
+    assert cache_load._version("0.68.1") == (0, 68)
+    assert cache_load._version("0.70.0rc1") == (0, 70)
+    lo, hi = cache_load.CHECKED_NUMBA
+    assert not lo <= cache_load._version("0.70.0") < hi
