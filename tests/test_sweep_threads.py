@@ -14,7 +14,7 @@ import xarray as xr
 from refsync.errors import InputError
 from refsync.sweeps import load_sweep, run_sweep
 from refsync.sweeps import store as S
-from refsync.sweeps.engine import ChunkThreads, SweepError, _job, run_chunk
+from refsync.sweeps.engine import ChunkThreads, SweepError, _job, chunk_interval, run_chunk
 from refsync.sweeps.grid import sweep_spec
 
 GRID = dict(plants=["paper"], epsilon=[0.0, 0.1, 0.2], n=6, t_end=2e4, seed=11, chunk=2)
@@ -84,9 +84,27 @@ def test_summary_nc_of_a_cost_sweep_is_the_file_xarray_writes(tmp_path):
 def chunk_result():
     spec = sweep_spec(plants=["paper"], epsilon=[0.15], n=40, t_end=5e4, seed=3, chunk=20)
     chunk = spec.chunks(spec.tasks()[0])[1]
-    res = run_chunk(_job(spec, chunk, 1))
+    res = chunk_interval(run_chunk(_job(spec, chunk, 1)))
     assert len(res["arrays"]["sync_s"]) > 0 and res["start"] == 20
     return res
+
+
+def test_chunk_interval_is_estimate_prevalences():
+    """A chunk leaves its interval to the writing thread (chunk_interval): the same f and
+    interval as estimate_prevalence over the same trajectories, to the bit."""
+    from refsync.analysis.prevalence import estimate_prevalence
+    spec = sweep_spec(plants=["paper"], epsilon=[0.15], n=40, t_end=5e4, seed=3, chunk=20)
+    task = spec.tasks()[0]
+    chunk = spec.chunks(task)[1]
+    raw = run_chunk(_job(spec, chunk, 1))
+    assert raw["ci_low"] is None and raw["ci_high"] is None
+    done = chunk_interval(raw)
+    direct = estimate_prevalence(spec.plant(task.plant, task.cases), spec.noise(task), n=20,
+                                 t_end=5e4, seed=task.seed, seed_offset=20, threads=1)
+    assert (done["f"], done["ci_low"], done["ci_high"]) == (direct.f, direct.ci_low,
+                                                            direct.ci_high)
+    assert done["ci_low"] < done["f"] < done["ci_high"]
+    assert chunk_interval(done) is done  # complete already
 
 
 def variants(res):

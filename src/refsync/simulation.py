@@ -14,10 +14,7 @@ from .errors import SimulationError, ZenoError
 from .kernels import ahead as KA
 from .kernels import ensemble as K
 from .kernels import layout as LY
-from .kernels import queue as Q
-from .kernels import queue_arc as QA
 from .kernels import small as SK
-from .kernels import small_clock as SCK
 from .kernels.rng import seed_states
 from .model.parameters import Plant
 from .model.remedies import Remedy
@@ -87,6 +84,11 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
                                          or not np.any(eps > 0))
 
 
+def _queue_arc():
+    from .kernels import queue_arc  # imported where a run may take it
+    return queue_arc
+
+
 QUEUE_RACK = True  # whether the event-queue kernel runs plants with a rack
 # Streaming summaries on the event-queue kernel: it folds each event into the accumulators in
 # its event loop (kernels/summaries.py's fold_event) and records nothing. False: it records
@@ -101,7 +103,7 @@ def _record_kernel_stats(use_queue: bool, qstats, use_small: bool = False,
     LAST_KERNEL_STATS["kernel"] = ("small_clock" if small_clock else "small") if use_small \
         else "queue" if use_queue else "dense"
     if use_queue and not use_small:
-        LAST_KERNEL_STATS.update({k: int(v_) for k, v_ in zip(Q.QSTATS, qstats.sum(axis=0))})
+        LAST_KERNEL_STATS.update({k: int(v_) for k, v_ in zip(LY.QSTATS, qstats.sum(axis=0))})
 # --- end of kernel dispatch ----------------------------------------------------------------
 
 
@@ -300,13 +302,15 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     # A first run (the kernel not in numba's cache yet): a forked child compiles the kernel's
     # costliest non-inlined callees meanwhile (kernels/ahead.py); it is waited for after the
     # first kernel call, and stopped if this call fails before.
+    if small_clock:
+        from .kernels import small_clock as SCK  # imported where a run takes it
     ahead = KA.start("small_clock", SCK.run_one_small_clock) if small_clock else \
         KA.start("small", SK.run_one_small) if use_small else KA.forked.Child(None)
     with ahead:
         K.init_levels(method, clock, cases, x, valve, noise_state, rng)
         use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy) or (
             KERNEL != "dense" and method == K.METHOD_EXACT and clock == K.CLOCK_ARCLENGTH
-            and QA.eligible(cases, stage_table, remedy, x))
+            and _queue_arc().eligible(cases, stage_table, remedy, x))
         # The queue and small-N kernels fold the events themselves: no event buffers
         # (record_states then says whether P or the event time is folded).
         fused = summaries is not None and use_queue and FUSED_SUMMARIES
@@ -316,8 +320,8 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         options[[LY.OPT_METHOD, LY.OPT_CLOCK, LY.OPT_RECORD_EVENTS, LY.OPT_RECORD_STATES,
                  LY.OPT_FOLD]] = method, clock, int(record_events), int(record_states), int(fused)
         if use_queue:
-            k_group, k_values = Q.k_groups(cases[:, LY.CASE_K])
-        qstats = np.zeros((n, len(Q.QSTATS)), dtype=np.int64)
+            k_group, k_values = LY.k_groups(cases[:, LY.CASE_K])
+        qstats = np.zeros((n, len(LY.QSTATS)), dtype=np.int64)
 
         # At least N + 2 slots, so that a simultaneous switching of every case (and a stage
         # change) fits in one call.
@@ -374,6 +378,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
                     if ahead.active:  # the kernel is compiled, its callees with it
                         ahead.wait(timeout=AHEAD_WAIT_S)
                 elif use_queue:
+                    from .kernels import queue as Q
                     Q.run_ensemble_queue(t_stop, times, options, cases, stage_table, control,
                                          k_group, k_values, x, valve, clock_state, counts,
                                          noise_state, rng, ev_real, ev_int, ev_count, sm_x, sm_v,

@@ -316,7 +316,7 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
                         init=None, burn_in: float = 0.0, metric: str = "peak",
                         threads: int | None = None, seed_offset: int = 0, *, valves=None,
                         ci_method: str = "t", confidence: float = 0.95, orbit=None, levels=None,
-                        overlap_reference=None) -> PrevalenceResult:
+                        overlap_reference=None, interval: bool = True) -> PrevalenceResult:
     """Estimate the prevalence of synchronization f at one noise level.
 
     Parameters
@@ -337,6 +337,9 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
     threads : kernel threads (default all cores).
     ci_method : ``t`` (Student-t, default) or ``bca`` (bootstrap); ``confidence`` its level.
     orbit, levels, overlap_reference : precomputed reference quantities (optional).
+    interval : False leaves ``ci_low`` and ``ci_high`` NaN (f is the mean all the same), for
+        a caller that computes the interval elsewhere (a sweep's chunk threads: the first
+        interval imports scipy.special, 0.15 s during which both chunk threads would wait).
 
     Returns
     -------
@@ -393,7 +396,12 @@ def estimate_prevalence(plant: Plant, noise, n: int = 20, t_end: float = 2e5, se
                            if levels is not None and states else _no_dwell(t_end, burn_in))
     per = np.concatenate(values)
     dwell = _merge_dwell(dwell_parts)
-    f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, METRIC_UPPER[metric], seed)
+    if interval:
+        f, ci_lo, ci_hi = confidence_interval(per, ci_method, confidence, METRIC_UPPER[metric],
+                                              seed)
+    else:
+        finite = per[np.isfinite(per)]
+        f, ci_lo, ci_hi = float(np.mean(finite)) if len(finite) else math.nan, math.nan, math.nan
     eps = noise.eps_array(plant)
     return PrevalenceResult(
         epsilon=float(eps[0]) if np.all(eps == eps[0]) else eps.tolist(), f=f, ci_low=ci_lo,

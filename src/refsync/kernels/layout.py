@@ -142,3 +142,16 @@ def manifold_array(plant):
     out[MANIFOLD_ALPHA] = float(plant.alpha)
     out[MANIFOLD_BETA] = float(plant.beta)
     return out
+
+
+# The event-queue kernel's per-trajectory counters (kernels/queue.py), in this order.
+QSTATS = ("refinements", "band_resets", "switchings", "open_valve_sum")
+
+
+def k_groups(k):
+    """Group index per case and the distinct open-valve rates k = a + c (1/s), as the
+    event-queue kernels take them (here, not in kernels/queue.py: a run on another kernel
+    need not import that one)."""
+    import numpy as np
+    kg, group = np.unique(np.asarray(k, dtype=np.float64), return_inverse=True)
+    return group.astype(np.int64), kg

@@ -97,6 +97,7 @@ from .heap import heap_pop, heap_push, heapify
 from .rng import exponential, uniform01
 from .summaries import fold_event, fold_room, fold_stage_change
 from .threads import for_each_trajectory
+from .layout import QSTATS, k_groups  # noqa: F401 (the counters and groups, re-exported)
 
 INF = math.inf
 # Lower bounds are lowered by this much (absolute s, and relative to s and |t|) so that
@@ -114,7 +115,6 @@ MIN_EVENTS_PER_RESET = 64
 MAX_EVENTS_PER_RESET = 4096
 # Counters in qstats[r, :]: open-valve refinements, band resets, switchings, and the sum over
 # switchings of the number of open valves (for the mean share of open valves at events).
-QSTATS = ("refinements", "band_resets", "switchings", "open_valve_sum")
 
 
 @callee(cache=True)
@@ -1006,9 +1006,3 @@ def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x
     args = (t_stop, times, options, cs, stages, control, group, kg, x, valve, clock_state,
             counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, qstats, fold)
     for_each_trajectory(lambda r: run_one(r, *args), rows, threads)
-
-
-def k_groups(k):
-    """Group index per case and the distinct open-valve rates k = a + c (1/s)."""
-    kg, group = np.unique(np.asarray(k, dtype=np.float64), return_inverse=True)
-    return group.astype(np.int64), kg

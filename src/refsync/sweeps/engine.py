@@ -128,7 +128,7 @@ def run_chunk(job: dict) -> dict:
                               metric=metric, threads=_kernel_threads(job["threads"]),
                               seed_offset=job["start"], ci_method=CI_METHOD,
                               confidence=CONFIDENCE, orbit=orbit, levels=levels,
-                              overlap_reference=ref)
+                              overlap_reference=ref, interval=False)
     dw = res.dwell_times
     worker = _dask_worker()
     return {
@@ -136,7 +136,8 @@ def run_chunk(job: dict) -> dict:
         "start": job["start"], "stop": job["stop"], "seed": job["seed"],
         "per_trajectory": {"value": np.asarray(res.per_trajectory, dtype=float)},
         "arrays": {k: np.asarray(getattr(dw, k)) for k in DWELL_ARRAYS},
-        "f": res.f, "ci_low": res.ci_low, "ci_high": res.ci_high, "dwell": res.dwell,
+        # the interval: chunk_interval, where the result is written
+        "f": res.f, "ci_low": None, "ci_high": None, "dwell": res.dwell,
         "meta": {"plant": plant.to_dict(), "noise": dataclasses.asdict(job["noise"]),
                  "t_end": job["t_end"], "burn_in": job["burn_in"], "metric": metric,
                  "seed_offset": job["start"],
@@ -148,6 +149,23 @@ def run_chunk(job: dict) -> dict:
                  "pid": os.getpid(), "worker": worker, "refsync": __version__,
                  "ci_method": CI_METHOD, "confidence": CONFIDENCE},
     }
+
+
+def chunk_interval(result: dict) -> dict:
+    """Fill in a prevalence chunk's own confidence interval (``ci_low``, ``ci_high``, None
+    from :func:`run_chunk`) from its per-trajectory values, as estimate_prevalence would.
+
+    Why here and not in the chunk: the run's first interval imports scipy.special (0.15 s on
+    2 cores); in a chunk thread both chunk threads wait for it (Python's import lock) with
+    their cores idle, in the thread that writes the results (:func:`run_tasks`) it runs
+    beside the kernels."""
+    if result.get("ci_low", 0.0) is not None:
+        return result  # a cost chunk, or complete already
+    from ..analysis.prevalence import confidence_interval
+    from ..analysis.sync import METRIC_UPPER
+    f, lo, hi = confidence_interval(result["per_trajectory"]["value"], CI_METHOD, CONFIDENCE,
+                                    METRIC_UPPER[result["meta"]["metric"]], result["seed"])
+    return {**result, "f": f, "ci_low": lo, "ci_high": hi}
 
 
 def _is_cost_metric(metric: str) -> bool:
@@ -537,8 +555,23 @@ def _stderr_to(path: Path):
         os.close(fd)
 
 
+class _NoBar:
+    """The bar where none is shown (tqdm is not imported for it: 10 to 25 ms a command)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+
 def _progress_bar(total: int, done: int, enabled: bool, unit: str):
     """tqdm bar on stderr; chunks already in the store count as done but not in the rate (ETA)."""
+    if not enabled:
+        return _NoBar()
     from tqdm import tqdm
     return tqdm(total=total, initial=done, disable=not enabled, unit=unit, desc="sweep",
                 file=sys.stderr, dynamic_ncols=True, smoothing=0.1, leave=False)
@@ -602,18 +635,19 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
             st.write_summary(result.summary_layout() or result.summary_dataset())
         return result
     return run_tasks(spec, store=store, runner=run_chunk, job=_job, finish=finish,
-                     scheduler=scheduler, workers=workers, threads=threads, progress=progress,
+                     complete=chunk_interval, scheduler=scheduler, workers=workers, threads=threads, progress=progress,
                      extend=extend, connect_timeout=connect_timeout, src=src)
 
 
-def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None, threads=None,
-              progress=False, extend=False, connect_timeout=DEFAULT_CONNECT_TIMEOUT_S,
-              src=None):
+def run_tasks(spec, *, store, runner, job, finish, complete=None, scheduler=None, workers=None,
+              threads=None, progress=False, extend=False,
+              connect_timeout=DEFAULT_CONNECT_TIMEOUT_S, src=None):
     """The engine under every kind of task (prevalence sweeps, design rows): open (or resume)
     the store for ``spec``, run the chunks that are not complete there as
     ``runner(job(spec, chunk, kernel_threads))`` (locally or on the Dask scheduler), write each
     result as it arrives, and return ``finish(store, computed, n_chunks, n_todo, started)``,
-    called while the store is still locked.
+    called while the store is still locked. ``complete(result)``, where given, finishes each
+    result in this process before it is written (:func:`chunk_interval`).
 
     ``spec`` provides ``tasks()`` (each with ``task_id``, ``coords()`` and ``seed``),
     ``chunks(task)`` (each with ``name``) and the fingerprint methods the store checks
@@ -665,6 +699,8 @@ def run_tasks(spec, *, store, runner, job, finish, scheduler=None, workers=None,
                 for result in results:
                     # A KeyboardInterrupt inside netCDF4/xarray can leave their lock held
                     # (the next write then hangs): the write finishes first.
+                    if complete is not None:
+                        result = complete(result)
                     with interrupt.sigint_deferred(raise_after=True):
                         st.write_chunk(result)
                         st.log("chunk", run=run_id, name=result["name"],
@@ -823,4 +859,4 @@ def _execute(client, jobs: list[dict], run_id: str, runner=None):
 
 
 __all__ = ["run_sweep", "run_tasks", "load_sweep", "SweepResult", "SweepError", "run_chunk",
-           "combine_chunks", "read_log"]
+           "combine_chunks", "chunk_interval", "read_log"]
