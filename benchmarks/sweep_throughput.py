@@ -14,9 +14,9 @@ Each repeat runs, for OLD then NEW (PYTHONPATH=SRC, alternated):
   cluster included) under ``/usr/bin/time -v`` (peak RSS of the largest process);
 
 and prints bench seconds / sweep wall seconds (the issue's target: >= 0.75), then where each
-sweep's wall seconds went, from its store (``log.jsonl`` times, each chunk's ``seconds`` and
-``kernel_seconds``): ``start`` from the command's start to the run's first log line (imports,
-store), ``cluster`` from there to the first chunk's start (a Dask cluster where one is
+sweep's wall seconds went, from its store (``log.jsonl`` times, each chunk's ``seconds``,
+``kernel_seconds`` and ``started_at``): ``start`` from the command's start to the run's
+first log line (imports, store), ``cluster`` from there to the first chunk's start (a Dask cluster where one is
 started; the first chunk's own one-offs, the references and numba's cache loads, count in its
 ``chunk python``), ``kernel`` and ``chunk python`` (the chunks' kernel seconds and the rest of
 their seconds, summed over chunks: where chunks run in parallel, on worker processes or on
@@ -25,7 +25,7 @@ to the run's end (combining, summary.nc) and ``exit`` from there to the command'
 the memory in the horizon: the default sweep and ``refsync sweep ... --n M --workers 1
 --threads K`` (one process, so that the peak RSS is the whole sweep's) at t_end T and 4 T,
 peak RSS of each. One untimed warm-up sweep per checkout first (numba loads or compiles its
-caches).
+caches), after ``python -m compileall`` of each checkout (the bytecode an install has).
 
 ``--gil`` (no checkouts; the code on ``PYTHONPATH``): why the chunk threads shorten Python's
 GIL switch interval (``refsync.sweeps.engine.GIL_SWITCH_S``). One chunk's work
@@ -87,8 +87,16 @@ def _split(store, began, wall):
             meta = json.loads(ds.attrs["meta"])
         kernel += meta["kernel_seconds"]
         python += meta["seconds"] - meta["kernel_seconds"]
-    first = min(chunks, key=lambda r: r["time"])
-    return {"start": start - began, "cluster": first["time"] - first["seconds"] - start,
+    starts = []
+    for path in glob.glob(os.path.join(store, "chunks", "*.nc")):
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            starts.append(json.loads(ds.attrs["meta"]).get("started_at"))
+    if None in starts:  # code before the chunks recorded their start: from the first's log line
+        first = min(chunks, key=lambda r: r["time"])
+        first_start = first["time"] - first["seconds"]
+    else:
+        first_start = min(starts)
+    return {"start": start - began, "cluster": first_start - start,
             "kernel": kernel, "chunk python": python,
             "summary": end - max(r["time"] for r in chunks), "exit": began + wall - end}
 
@@ -166,6 +174,12 @@ def main(argv=None):
     work = ["--epsilon", str(args.epsilon), "--n", str(args.n), "--t-end", f"{args.t_end:g}"]
     tmp = tempfile.mkdtemp(prefix="sweep_throughput_")
     try:
+        for _, src in srcs:
+            # Bytecode for both checkouts, as an install has (pip compiles it): where
+            # PYTHONDONTWRITEBYTECODE is set (this project's machines) every command would
+            # otherwise compile refsync's ~50 modules from source, 0.13 s of each.
+            subprocess.run([sys.executable, "-m", "compileall", "-q", src], check=True,
+                           stdout=subprocess.DEVNULL)
         for _, src in srcs:  # warm-up
             _sweep(src, ["--epsilon", str(args.epsilon), "--n", "200", "--t-end", "1e4",
                          "--chunk", str(args.chunk)], tmp)

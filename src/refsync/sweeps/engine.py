@@ -118,7 +118,7 @@ def run_chunk(job: dict) -> dict:
     ``threads``, ``name``, ``task_id`` and ``coords``.
     """
     from ..analysis.prevalence import estimate_prevalence
-    started = time.perf_counter()
+    started, started_at = time.perf_counter(), time.time()
     plant, metric = job["plant"], job["metric"]
     if _is_cost_metric(metric):
         return _run_cost_chunk(job, started)
@@ -144,7 +144,7 @@ def run_chunk(job: dict) -> dict:
                  "n_sync_peaks": int(dw.n_sync_peaks), "n_desync_peaks": int(dw.n_desync_peaks),
                  "levels": res.levels, "overlap_reference": res.overlap_reference,
                  "init": res.init, "init_source": res.init_source, "base": res.base,
-                 "kernel_seconds": res.kernel_seconds,
+                 "kernel_seconds": res.kernel_seconds, "started_at": started_at,
                  "seconds": time.perf_counter() - started, "host": socket.gethostname(),
                  "pid": os.getpid(), "worker": worker, "refsync": __version__,
                  "ci_method": CI_METHOD, "confidence": CONFIDENCE},
