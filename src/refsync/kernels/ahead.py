@@ -96,10 +96,11 @@ def compile_callees(kernel: str, first: int | None = None) -> None:
 
 def start(kernel: str, dispatcher) -> forked.Child:
     """Fork a child compiling ``kernel``'s callees ahead, unless ``dispatcher`` (the kernel
-    itself) is cached or forking is not possible; returns at once (``Child(None)`` where no
+    itself) is compiled in this process or cached, or forking is not possible; returns at once (``Child(None)`` where no
     child was started). Wait for it (:meth:`refsync.forked.Child.wait`) once the kernel has
     been called."""
-    if cached(dispatcher):
+    if dispatcher.overloads or cached(dispatcher):
+        # (compiled or loaded in this process already: no index to read, 0.5 ms a call)
         return forked.Child(None)
     from .threads import release_pool
     release_pool()  # idle kernel threads of an earlier call would forbid the fork
