@@ -139,13 +139,15 @@ def test_threads_give_identical_events(monkeypatch):
 
 def test_the_clocks_kernels(monkeypatch):
     """Beyond SMALL_MAX_CASES every clock takes the event queue (arclength: kernels/
-    queue_arc.py) where the cases share their rates, and arclength the dense kernel where
-    they do not (the store preset); at N = 2 the small-N kernels (kernels/small.py,
-    kernels/small_clock.py)."""
+    queue_arc.py, the store preset's rack too) where the cases share their rates; a rack
+    plant of at most SMALL_MAX_CASES cases runs arclength on the dense kernel (faster there);
+    at N = 2 without a rack the small-N kernels (kernels/small.py, kernels/small_clock.py)."""
     monkeypatch.setattr(S, "KERNEL", "auto")
     for plant, kernels in ((refsync.preset("physical", n_cases=S.SMALL_MAX_CASES + 1),
                             {"arclength": "queue", "time": "queue", "distance": "queue"}),
                            (refsync.preset("store"),
+                            {"arclength": "queue", "time": "queue", "distance": "queue"}),
+                           (refsync.preset("store", n_cases=S.SMALL_MAX_CASES),
                             {"arclength": "dense", "time": "queue", "distance": "queue"}),
                            (refsync.preset("paper"), {"arclength": "small_clock",
                                                       "time": "small_clock",
@@ -187,6 +189,7 @@ def _per_event(res, plant, j_max, eps=None):
     a noise-free case can switch at the same time in every trajectory, which a KS test of
     two kernels would tell apart by their rounding)."""
     ev = res.events
+    ev = ev[ev["case"].to_numpy() > 0]  # a rack's stage changes (case 0) are not switchings
     u = _offsets(ev, plant)
     if eps is not None:
         e = np.broadcast_to(np.asarray(eps, dtype=float), (plant.n_cases,))

@@ -40,6 +40,8 @@ SETTINGS = {
     "ten heterogeneous": (lambda: hetero_plant(10), 0.2, None, 400.0, 1500, 8),
     "eight, per-case eps": (lambda: hetero_plant(8), (0.1, 0.3, 0.2, 0.05, 0.3, 0.15, 0.25,
                                                      0.1), None, 400.0, 1500, 8),
+    # the compressor rack: stage changes are events of their own, P linear with no stage
+    "store, rack": (lambda: refsync.preset("store"), 0.2, None, 400.0, 1500, 8),
 }
 
 
@@ -63,6 +65,21 @@ def test_same_law_as_dense(setting, monkeypatch):
     queue = run(plant, t_end, init, "queue", monkeypatch, eps=eps, n=n, seed=101)
     dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, n=n, seed=202)
     assert_same_law(queue, dense, plant, n, j_max)
+    if plant.compressor is not None:
+        # and the rack's first stage changes (their times, iid over trajectories)
+        firsts = [_stage_changes(res, 2) for res in (queue, dense)]
+        for j in range(2):
+            a, b = firsts[0][j], firsts[1][j]
+            assert len(a) > 0.95 * n and len(b) > 0.95 * n, j
+            p = stats.ks_2samp(a, b).pvalue
+            assert p > ALPHA, f"stage change {j + 1}: KS p = {p:.3g}"
+
+
+def _stage_changes(res, j_max):
+    """The times of every trajectory's first j_max stage changes, one array per index."""
+    ev = res.events[res.events["case"] == 0]
+    j = ev.groupby("trajectory").cumcount().to_numpy()
+    return [ev["t"].to_numpy()[j == k] for k in range(j_max)]
 
 
 def test_comparison_detects_a_wrong_clock(monkeypatch):
@@ -97,7 +114,19 @@ def test_does_not_depend_on_the_cuts(n_cases, t_end, high_p, monkeypatch):
     (small event buffers, progress chunks, samples) gives the events and samples of one
     call, to rounding."""
     plant, init = cut_test_start(n_cases, high_p)
+    assert_cut_invariant(plant, init, t_end, monkeypatch)
+
+
+def test_does_not_depend_on_the_cuts_with_a_rack(monkeypatch):
+    """The same with the store preset's rack (stage changes cut the steps; its timer and
+    stage carry over between calls)."""
+    plant = refsync.preset("store")
+    assert_cut_invariant(plant, [spread_start(plant)], 3e3, monkeypatch, stage_changes=10)
+
+
+def assert_cut_invariant(plant, init, t_end, monkeypatch, stage_changes=0):
     whole = run(plant, t_end, init, "queue", monkeypatch, sample_dt=7.0)
+    assert (whole.events["case"] == 0).sum() >= stage_changes
     monkeypatch.setattr(S, "EVENTS_PER_CALL", 7)
     monkeypatch.setattr(S, "SAMPLES_PER_CALL", 64)
     chunked = run(plant, t_end, init, "queue", monkeypatch, sample_dt=7.0, progress=True)
@@ -134,6 +163,29 @@ def test_states_inside_the_bands_and_samples_match_events(monkeypatch):
     # No case outside [T_l - eps, T_u + eps] at any sample.
     Ts = res.samples["T"].values
     assert np.all(Ts >= arr["T_l"] - 0.2 - 1e-9) and np.all(Ts <= arr["T_u"] + 0.2 + 1e-9)
+
+
+def test_a_rack_keeps_p_in_its_bound_and_temperatures_in_their_bands(monkeypatch):
+    """The store preset's rack under the arclength clock: every sampled P inside the range
+    the speed bound is built on (kernels/queue_arc.py, pressure_range), from a start near its
+    top (every case at its cut-in, P at p_on) and from the spread start; every temperature
+    inside its band; stage changes happen."""
+    from refsync.kernels.layout import CTRL_MIN_STEP, CTRL_P_ON
+    from refsync.kernels.queue_arc import pressure_range
+    plant = refsync.preset("store")
+    arr = plant.as_arrays()
+    init = [list(arr["T_u"]) + [plant.compressor.p_on], spread_start(plant)]
+    eps = 0.2
+    res = run(plant, 4e3, init, "queue", monkeypatch, eps=eps, n=2, sample_dt=0.5)
+    cases, stages, control = S.pack_plant(plant, np.full(plant.n_cases, eps))
+    P = res.samples["P"].values
+    for r, start in enumerate(init):
+        lo, hi = pressure_range(stages, control[CTRL_P_ON], control[CTRL_MIN_STEP],
+                                float(arr["m"].sum()), float(start[-1]))
+        assert lo <= P[r].min() and P[r].max() <= hi, (r, lo, P[r].min(), P[r].max(), hi)
+    Ts = res.samples["T"].values
+    assert np.all(Ts >= arr["T_l"] - eps - 1e-9) and np.all(Ts <= arr["T_u"] + eps + 1e-9)
+    assert (res.events["case"] == 0).sum() > 20
 
 
 def test_streamed_summaries_equal_the_event_table(monkeypatch):

@@ -47,11 +47,10 @@ from test_noise_clocks import _heterogeneous, _turning_plant, integrated_hazards
 
 ALPHA = 1e-3  # per KS test: the false-failure rate for a random seed
 # The kernel that runs each clock beyond SMALL_MAX_CASES (and when the event queue is forced)
-# on a plant whose cases share their rates (the physical preset grown, the paper preset);
-# arclength takes the dense kernel where they differ (the store preset: kernels/queue_arc.py,
-# eligible).
+# on a plant whose cases share their rates (the physical preset grown, the paper preset, the
+# store preset with its rack); arclength takes the dense kernel where they differ
+# (kernels/queue_arc.py, eligible).
 LARGE_N_KERNEL = {"time": "queue", "arclength": "queue"}
-DISTINCT_RATES_KERNEL = {"time": "queue", "arclength": "dense"}
 # The reference of the comparisons in law: the dense kernel, which integrates the hazard
 # (Chebyshev product integration) instead of thinning it, as this kernel and, under the time
 # clock, the event queue do.
@@ -108,9 +107,14 @@ def test_dispatch(monkeypatch):
         big = refsync.preset("physical", n_cases=S.SMALL_MAX_CASES + 1)
         assert kernel_of(big, [spread_start(big)], NoiseSpec(0.1, clock=clock)) == \
             LARGE_N_KERNEL[clock]
+        # a rack: the event queue beyond SMALL_MAX_CASES (arclength: kernels/queue_arc.py),
+        # arclength on the dense kernel up to it
         store = refsync.preset("store")
-        assert kernel_of(store, [spread_start(store)], NoiseSpec(0.1, clock=clock)) == \
-            DISTINCT_RATES_KERNEL[clock]
+        assert kernel_of(store, [spread_start(store)], NoiseSpec(0.1, clock=clock)) == "queue"
+        small_store = refsync.preset("store", n_cases=S.SMALL_MAX_CASES)
+        expected = "queue" if clock == "time" else "dense"
+        assert kernel_of(small_store, [spread_start(small_store)],
+                         NoiseSpec(0.1, clock=clock)) == expected
         assert kernel_of(paper, init, NoiseSpec(0.2, clock=clock, method="sampled",
                                                 dt=1.0)) == "dense"
         monkeypatch.setattr(S, "KERNEL", "small")  # forced: any N

@@ -310,7 +310,10 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         K.init_levels(method, clock, cases, x, valve, noise_state, rng)
         use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy) or (
             KERNEL != "dense" and method == K.METHOD_EXACT and clock == K.CLOCK_ARCLENGTH
-            and _queue_arc().eligible(cases, stage_table, remedy, x))
+            # (with a rack its pressure bound is loose: the dense kernel is faster up to
+            # about 8 cases, 1.1e6 against 4.7e5 events/s at 2; docs/performance.md)
+            and (not has_rack or N > SMALL_MAX_CASES or KERNEL == "queue")
+            and _queue_arc().eligible(cases, stage_table, control, remedy, x))
         # The queue and small-N kernels fold the events themselves: no event buffers
         # (record_states then says whether P or the event time is folded).
         fused = summaries is not None and use_queue and FUSED_SUMMARIES

@@ -10,11 +10,18 @@ case at every instant. The dense kernel integrates it per case and mode. Here ev
 speed is evaluated only at a candidate, in O(1):
 
 * **A speed bound for all later times.** On the plants this kernel runs (see
-  :func:`eligible`) every temperature stays in its band [T_l - eps, T_u + eps] and P in the
-  range [beta, beta + sum m] / alpha of its modes (and P at the run's start); the rates are affine in T and
-  P, so |T_i'| is at most its largest value at the corners and
-  ``C^2 = sum_i max |T_i'|^2 + (alpha (P_hi - P_lo))^2`` bounds c^2 whatever happens
-  (widened by 1e-9 relative). ``c <= C``.
+  :func:`eligible`) every temperature stays in its band [T_l - eps, T_u + eps] and P in a
+  range [P_lo, P_hi] that holds whatever the valves do (:func:`pressure_range`: without a
+  rack the modes' [beta, beta + sum m] / alpha and P at the run's start; with a rack the
+  stages' attractors and the rise an excursion above p_on can make before the stages that
+  start each min_step catch it); the rates are affine in T and P, so |T_i'| is at most its
+  largest value at the corners and ``C^2 = sum_i max |T_i'|^2 + max |P'|^2`` (P' at the
+  corners of the range, the stages and the open valves' sum of m; alpha (P_hi - P_lo)
+  without a rack) bounds c^2 whatever happens (widened by 1e-9 relative). ``c <= C``.
+* **The rack** (issue 12, tenth session): its stage changes are events of their own
+  (``rack_next``, as in :mod:`refsync.kernels.queue`); a candidate is decided only in the
+  mode it falls in (a stage change before it is stepped to first), and P and the open
+  valves' accumulator follow the stage's mode (linear in time with no stage running).
 * **Closed valve:** its temperature does not involve P, so its gap is exact and C / gap
   dominates w; its integral inverts in closed form (the time clock's
   :func:`refsync.kernels.hazard.closed_time_switch` with the target E / C). A candidate is
@@ -59,14 +66,16 @@ from .flows import temp_closed
 from .hazard import closed_time_switch
 from .heap import heap_pop, heap_push
 from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, CASE_TL,
-                     CASE_TU, CLK_P_HI, CLK_P_LO, CLK_T, CNT_J, CNT_KSAMPLE, CNT_STAGES,
-                     CNT_STATUS, NOISE_LEV,
+                     CASE_TU, CLK_P_HI, CLK_P_LO, CLK_T, CLK_TIMER, CNT_J, CNT_KSAMPLE,
+                     CNT_STAGES, CNT_STATUS, CTRL_MIN_STEP, CTRL_P_OFF, CTRL_P_ON, NOISE_LEV,
+                     RACK_CASE,
                      NOISE_THIN, NOISE_THIN_SF, NOISE_THIN_SIG, OPT_FOLD, OPT_RECORD_EVENTS,
                      OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END, STAGE_ALPHA,
                      STAGE_BETA)
 from .queue import TH_ACCEPTED, TH_NONE, TH_PENDING, _acc_advance, _open_temp, _thin_start
+from .rack import mode_coeffs, rack_next
 from .rng import exponential, uniform01
-from .summaries import fold_event, fold_room
+from .summaries import fold_event, fold_room, fold_stage_change
 from .threads import for_each_trajectory
 
 INF = math.inf
@@ -74,13 +83,53 @@ REBASE = 1.0      # store every valve again when max(a, k) (t - t_b) passes this
 C_SLACK = 1e-9    # the speed bound is widened by this (relative) against rounding
 
 
-def eligible(cases: np.ndarray, stages: np.ndarray, remedy, x: np.ndarray) -> bool:
-    """Whether a run can take this kernel: eps > 0 for every case, no rack (one stage row)
-    and no remedy; a, k and g shared by all cases (f may differ: it cancels from the open
-    valves' common term h); every case's closed flow heading above
-    T_u + eps (b / a) and its open flow below T_l - eps at every pressure of the range (so
-    that the temperatures stay in their bands); and every start inside its band."""
-    if remedy is not None or stages.shape[0] != 1:
+@njit(cache=True, no_cfunc_wrapper=True)
+def pressure_range(stages, p_on, min_step, m_all, P0):
+    """(P_lo, P_hi), bar: P stays in this range at all later times from P0, whatever the
+    valves do (``m_all``: the sum of every case's m, bar/s); (-inf, inf) where no bound holds.
+
+    Without a rack (one stage row) each mode's P heads for its Pinf in
+    [beta, beta + m_all] / alpha. With a rack (rows 0..K, neutral zone p_off < p_on, at least
+    ``min_step`` s between changes):
+
+    * below: every stage s >= 1 heads for at least beta(s) / alpha(s); with no stage running
+      P moves at beta(0) + (open m) >= beta(0) (alpha(0) = 0) or heads for beta(0) / alpha(0).
+      So P >= min(P0, beta(s) / alpha(s)), if beta(0) >= 0 where alpha(0) = 0.
+    * above: once P >= p_on a stage starts within min_step (the wait since the last change),
+      and again each min_step while P stays there; none stops above p_off. At stage s, P >=
+      p_on rises at most max(0, beta(s) + m_all - alpha(s) p_on) bar/s, so an excursion above
+      p_on (or above P0) rises by at most min_step times the sum of these over s < K, and at
+      stage K P heads for at most (beta(K) + m_all) / alpha(K)."""
+    K = stages.shape[0] - 1
+    if K == 0:
+        alpha = stages[0, STAGE_ALPHA]
+        beta = stages[0, STAGE_BETA]
+        return min(P0, beta / alpha), max(P0, (beta + m_all) / alpha)
+    lo = P0
+    hi = P0
+    rise = 0.0
+    for st in range(K + 1):
+        alpha = stages[st, STAGE_ALPHA]
+        beta = stages[st, STAGE_BETA]
+        if alpha > 0.0:
+            lo = min(lo, beta / alpha)
+            hi = max(hi, (beta + m_all) / alpha)
+        elif st >= 1 or beta < 0.0:
+            return -INF, INF
+        if st < K:
+            rise += min_step * max(0.0, beta + m_all - alpha * p_on)
+    return lo, max(hi, max(P0, p_on) + rise)
+
+
+def eligible(cases: np.ndarray, stages: np.ndarray, control: np.ndarray, remedy,
+             x: np.ndarray) -> bool:
+    """Whether a run can take this kernel: eps > 0 for every case and no remedy; a, k and g
+    shared by all cases (f may differ: it cancels from the open valves' common term h); a
+    pressure range that holds at all later times (:func:`pressure_range`; with a rack too);
+    every case's closed flow heading above T_u + eps (b / a) and its open flow below
+    T_l - eps at every pressure of that range (so that the temperatures stay in their bands);
+    and every start inside its band."""
+    if remedy is not None:
         return False
     a, b, k = cases[:, CASE_A], cases[:, CASE_B], cases[:, CASE_K]
     g, f, m, eps = cases[:, CASE_G], cases[:, CASE_F], cases[:, CASE_M], cases[:, CASE_EPS]
@@ -89,11 +138,15 @@ def eligible(cases: np.ndarray, stages: np.ndarray, remedy, x: np.ndarray) -> bo
         return False
     if not all(np.all(v == v[0]) for v in (a, k, g)):
         return False
-    alpha, beta = stages[0, STAGE_ALPHA], stages[0, STAGE_BETA]
     N = cases.shape[0]
     T, P = x[:, :N], x[:, N]
-    p_lo = min(float(P.min()), beta / alpha)
-    p_hi = max(float(P.max()), (beta + m.sum()) / alpha)
+    p_lo, p_hi = math.inf, -math.inf
+    for P0 in (float(P.min()), float(P.max())):  # (the range is monotone in P0)
+        lo, hi = pressure_range(np.ascontiguousarray(stages), float(control[CTRL_P_ON]),
+                                float(control[CTRL_MIN_STEP]), float(m.sum()), P0)
+        p_lo, p_hi = min(p_lo, lo), max(p_hi, hi)
+    if not (math.isfinite(p_lo) and math.isfinite(p_hi)):
+        return False
     t_inf_hi = np.maximum(g * p_lo + f, g * p_hi + f) / k
     return bool(np.all(b / a > Tu + eps) and np.all(t_inf_hi < Tl - eps)
                 and np.all(T >= Tl - eps) and np.all(T <= Tu + eps))
@@ -148,8 +201,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                       clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
                       sm_count, qstats, fold):
     """Advance trajectory r to t_stop under the arclength clock (arguments as
-    :func:`refsync.kernels.queue.run_one_queue`; ``control``, ``group`` and ``kg`` are not
-    read: :func:`eligible` plants). ``qstats[r]``: candidates decided, rebases, switchings,
+    :func:`refsync.kernels.queue.run_one_queue`; ``group`` and ``kg`` are not read:
+    :func:`eligible` plants share k; ``control``: the rack's p_on, p_off and min_step). ``qstats[r]``: candidates decided, rebases, switchings,
     and the sum of open valves over switchings."""
     t0 = times[RUN_T0]
     t_end = times[RUN_T_END]
@@ -166,9 +219,15 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     A = cs[0, CASE_A]
     Kk = cs[0, CASE_K]
     G = cs[0, CASE_G]
-    alpha = stages[0, STAGE_ALPHA]
-    beta = stages[0, STAGE_BETA]
+    K = stages.shape[0] - 1
+    has_rack = K >= 1
+    p_on = control[CTRL_P_ON]
+    p_off = control[CTRL_P_OFF]
+    min_step = control[CTRL_MIN_STEP]
     stage = counts[r, CNT_STAGES]
+    timer = clock_state[r, CLK_TIMER]
+    alpha = stages[stage, STAGE_ALPHA]
+    beta = stages[stage, STAGE_BETA]
     N = valve.shape[1]
     xr = x[r]
     Tr = xr[:N]
@@ -204,13 +263,22 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     # The range of the run's first call (P moves into the modes' range and stays): the
     # bounds, hence the draws, do not depend on how a run is cut into calls.
     if not clock_state[r, CLK_P_HI] > clock_state[r, CLK_P_LO]:
-        clock_state[r, CLK_P_LO] = min(Pn, beta / alpha)
-        clock_state[r, CLK_P_HI] = max(Pn, (beta + msum_all) / alpha)
+        clock_state[r, CLK_P_LO], clock_state[r, CLK_P_HI] = pressure_range(
+            stages, p_on, min_step, msum_all, Pn)
     P_lo = clock_state[r, CLK_P_LO]
     P_hi = clock_state[r, CLK_P_HI]
     span = 1e-12 * (abs(P_lo) + abs(P_hi) + 1.0)
     Pstar = P_hi + span if G < 0.0 else P_lo - span
-    C2 = (alpha * (P_hi - P_lo)) ** 2
+    if has_rack:
+        # |P'| = |-alpha(s) P + beta(s) + sum of open m|: affine, at most at a corner
+        C2 = 0.0
+        for st in range(K + 1):
+            for P in (P_lo, P_hi):
+                for ms in (0.0, msum_all):
+                    C2 = max(C2, (-stages[st, STAGE_ALPHA] * P + stages[st, STAGE_BETA]
+                                  + ms) ** 2)
+    else:
+        C2 = (alpha * (P_hi - P_lo)) ** 2
     for q in range(N):
         lo = Tl[q] - eps[q]
         up = Tu[q] + eps[q]
@@ -261,30 +329,55 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
             tb = t_now + tc
             V, W1, W2 = _speed_sums(Vr, Tref, b, f, A, Kk, G, Pc, t1, t2)
             qstats[r, 1] += 1
-        Pinf = (beta + msum) / alpha
-        dP = Pn - Pinf
+        # The mode: P(s) = Pinf + dP exp(-alpha s), or Pn + Pinf s where alpha = 0 (no stage
+        # running; kernels/rack.py), up to the rack's next stage change s_rack.
+        s_rack = INF
+        rack_dir = 0
+        lin = False
+        if has_rack:
+            alpha = stages[stage, STAGE_ALPHA]
+            Pinf, dP = mode_coeffs(Pn, alpha, stages[stage, STAGE_BETA] + msum)
+            s_rack, rack_dir = rack_next(stage, K, timer, Pinf, dP, alpha, p_on, p_off,
+                                         min_step)
+            lin = alpha == 0.0
+        else:
+            Pinf = (beta + msum) / alpha
+            dP = Pn - Pinf
         q = hi[0]
         s_q = (th_at[q] - t_now) - tc
         step = s_q
         switching = True
+        rack_fires = False
+        if s_rack <= step:
+            # A stage change first: a step to it alone (the candidate waits in its heap; the
+            # mode it is decided in holds from then on).
+            step = s_rack
+            switching = False
+            rack_fires = True
         if t_now + step > t_stop:
             step = t_stop - t_now
             switching = False
+            rack_fires = False
         if sample_dt > 0.0:
             step, cut = step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x,
                                                 sm_count)
             if cut:
                 switching = False
+                rack_fires = False
         if switching and th_st[q] == TH_PENDING:
             # Decide the candidate from the state and the speed at it (no time passes).
-            e_p = math.exp(-alpha * s_q)
-            Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s_q, False)
-            Ps = Pinf + dP * e_p
+            Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s_q, lin)
+            if lin:
+                Ps = Pn + Pinf * s_q
+                dPs = Pinf
+            else:
+                e_p = math.exp(-alpha * s_q)
+                Ps = Pinf + dP * e_p
+                dPs = alpha * dP * e_p
             h = G * (Ps - Pc - Kk * Ys)
             el = (t_now - tb) + (tc + s_q)
             ek = math.exp(-Kk * el)
             ea = math.exp(-A * el)
-            dPs = alpha * dP * e_p
             S = (ea * ea * V + n_open * h * h - 2.0 * h * Kk * ek * W1 + Kk * Kk * ek * ek * W2
                  + dPs * dPs)
             c = math.sqrt(S) if S > 0.0 else 0.0
@@ -322,25 +415,43 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                     counts[r, CNT_STATUS] = BUFFER_FULL
                     break
                 s = tau - t_now
-                Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s, False)
+                Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s, lin)
                 k_s = sm_count[r]
                 for p in range(N):
                     d = (t_now - tref[p]) + (tc - cref[p]) + s
                     sm_x[r, k_s, p] = _temp(Vr[p], Tref[p], d, Yref[p], Ys, A, b[p], Kk, G,
                                             f[p], Pc)
                     sm_v[r, k_s, p] = Vr[p]
-                sm_x[r, k_s, N] = Pinf + dP * math.exp(-alpha * s)
+                sm_x[r, k_s, N] = Pn + Pinf * s if lin else Pinf + dP * math.exp(-alpha * s)
                 sm_count[r] = k_s + 1
                 counts[r, CNT_KSAMPLE] += 1
 
         # Advance the accumulator, P and the clock over the step.
         if step > 0.0:
-            Y = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, step, False)
-            Pn = Pinf + dP * math.exp(-alpha * step)
+            Y = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, step, lin)
+            Pn = Pn + Pinf * step if lin else Pinf + dP * math.exp(-alpha * step)
+        if has_rack:
+            timer += step
         if not switching:
             t_new = t_stop if step == t_stop - t_now else t_now + step
             tc += step - (t_new - t_now)
             t_now = t_new
+            if rack_fires:
+                # A stage change: x is continuous, the mode (alpha, beta) changes.
+                stage += rack_dir
+                timer = 0.0
+                counts[r, CNT_J] += 1
+                if record_events:
+                    if record_states:
+                        for p in range(N):
+                            dp = (t_now - tref[p]) + (tc - cref[p])
+                            xs[p] = _temp(Vr[p], Tref[p], dp, Yref[p], Y, A, b[p], Kk, G,
+                                          f[p], Pc)
+                    record_event(r, t_now, counts[r, CNT_J], np.int64(RACK_CASE),
+                                 np.int8(1 if rack_dir > 0 else 0), stage, xs, Pn,
+                                 record_states, ev_real, ev_int, ev_count)
+                elif fold_events:
+                    fold_stage_change(r, t_now, Pn if record_states else t_now, fold)
             if counts[r, CNT_STATUS] == BUFFER_FULL:
                 break
             continue
@@ -420,6 +531,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
         noise[r, NOISE_THIN_SIG, q] = th_gl[q]
     xr[N] = Pn
     clock_state[r, CLK_T] = t_now
+    clock_state[r, CLK_TIMER] = timer
+    counts[r, CNT_STAGES] = stage
     if t_now >= t_end:
         counts[r, CNT_STATUS] = FINISHED
 
