@@ -21,6 +21,7 @@ comparison.
     python benchmarks/bench_cases.py --clock time   # the time clock (N <= 6: kernels/
                                                 # small_clock.py; beyond: the event queue)
     python benchmarks/bench_cases.py --clock arclength   # (beyond N = 6: kernels/queue_arc.py)
+    python benchmarks/bench_cases.py --clock arclength --preset store   # with the rack
 """
 from __future__ import annotations
 
@@ -42,21 +43,22 @@ from bench_kernel import best_of, machine  # noqa: E402
 SIZES = (2, 10, 100, 1000)
 
 
-def open_share(N, eps, t_end, clock="distance"):
+def open_share(N, eps, t_end, clock="distance", preset="physical"):
     """Time-averaged share of open valves over [0, t_end] on one trajectory (from its event
     table), and the largest share seen at once."""
-    plant = refsync.preset("physical", n_cases=N)
+    plant = refsync.preset(preset, n_cases=N)
     res = S.simulate(plant, t_end, [spread_start(plant)],
                      noise=NoiseSpec(epsilon=eps, clock=clock), n=1,
                      threads=1, record_states=False, progress=False)
     ev = res.events
+    ev = ev[ev["case"].to_numpy() > 0]  # (a rack's stage changes)
     n_open = np.cumsum(np.where(ev["valve"].to_numpy() == 1, 1, -1))
     t = np.append(ev["t"].to_numpy(), t_end)
     return float((n_open * np.diff(t)).sum() / (t_end * N)), float(n_open.max() / N)
 
 
-def bench(N, eps, t_end, kernel="auto", repeat=3, clock="distance"):
-    plant = refsync.preset("physical", n_cases=N)
+def bench(N, eps, t_end, kernel="auto", repeat=3, clock="distance", preset="physical"):
+    plant = refsync.preset(preset, n_cases=N)
     n = max(1, 1000 // N)
     old = S.KERNEL
     S.KERNEL = kernel
@@ -65,7 +67,7 @@ def bench(N, eps, t_end, kernel="auto", repeat=3, clock="distance"):
                     threads=1)
     finally:
         S.KERNEL = old
-    r["command"] = (f"refsync bench --preset physical --cases {N} --epsilon {eps:g} --n {n} "
+    r["command"] = (f"refsync bench --preset {preset} --cases {N} --epsilon {eps:g} --n {n} "
                     f"--t-end {t_end:g} --threads 1 --clock {clock} --json")
     return r
 
@@ -105,6 +107,8 @@ def main(argv=None):
     ap.add_argument("--clock", choices=("distance", "time", "arclength"), default="distance",
                     help="noise clock (beyond N = 6 the event queue runs them all; arclength "
                          "on plants whose cases share their rates, kernels/queue_arc.py)")
+    ap.add_argument("--preset", choices=("physical", "store"), default="physical",
+                    help="the plant grown to N cases (store: with its 4-stage rack)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="timed runs per row (the fastest is kept)")
     ap.add_argument("--json", metavar="FILE", help="write the rows as JSON")
@@ -114,7 +118,7 @@ def main(argv=None):
         return
     t_end = 1e4 if args.quick else 1e5
     print(f"# refsync {refsync.__version__}; {machine()}")
-    print(f"# physical preset grown to N cases, spread start, eps = {args.eps:g}, {args.clock} "
+    print(f"# {args.preset} preset grown to N cases, spread start, eps = {args.eps:g}, {args.clock} "
           f"clock, n = max(1, 1000 // N) trajectories over [0, {t_end:g}] s, 1 thread")
     print(f"{'N':>5s} {'kernel':>6s} {'n':>4s} {'events':>8s} {'seconds':>8s} {'events/s':>9s} "
           f"{'ns/event':>8s} {'x N=2':>6s} {'refine/ev':>9s} {'resets':>6s} {'open/N':>6s} "
@@ -125,13 +129,13 @@ def main(argv=None):
         base = None
         for N in SIZES:
             r = bench(N, args.eps, horizon, kernel, 1 if kernel == "dense" else args.repeat,
-                      args.clock)
+                      args.clock, args.preset)
             rows.append(r)
             cost = r["seconds"] / r["events"]
             base = base or cost
             st = r["kernel_stats"]
             if st:
-                share, peak = open_share(N, args.eps, horizon, args.clock)
+                share, peak = open_share(N, args.eps, horizon, args.clock, args.preset)
                 r["open_share_time_average"], r["open_share_max"] = share, peak
                 extra = (f"{st['refinements'] / st['switchings']:9.2f} {st['band_resets']:6d} "
                          f"{st['open_valve_sum'] / st['switchings'] / N:6.3f} {share:7.3f} "
