@@ -7,7 +7,7 @@ and scipy.linalg, through ``numba.np.linalg``'s check for a BLAS), so that a com
 could find any implementation. A function loaded from the cache is machine code already: it
 needs numba's runtime (NRT) initialized, which the refresh also does, but none of the
 registries. On this project's 2-core machine the refresh was 0.43 s of every refsync
-command's start (``python benchmarks/cold_start.py --load``), more than the loads of all the
+command's start (``python benchmarks/numba_refresh.py``), more than the loads of all the
 kernels a command uses; a sweep of 3000 trajectories waits for it with one core idle.
 
 What :func:`install` changes: ``Cache.load_overload`` initializes NRT and loads, and leaves
