@@ -91,7 +91,7 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      STAGE_BETA)
 from .flows import (closed_cross_up, frozen_cross, open_cross, open_cross_guess, open_state,
                     temp_closed)
-from .rack import mode_coeffs, open_cross_lin, rack_next, temp_open_lin
+from .rack import open_cross_lin, stage_mode, temp_open_lin
 from .hazard import HZ_COLS, clock_candidate, closed_time_lam, closed_time_switch, hazard_cum
 from .heap import heap_pop, heap_push, heapify
 from .rng import exponential, uniform01
@@ -436,11 +436,8 @@ def run_one_queue(r, t_stop, times, options, cs, stages, control, group, kg, x, 
         s_rack = INF
         rack_dir = 0
         if has_rack:
-            alpha = stages[stage, STAGE_ALPHA]
-            Pinf, dP = mode_coeffs(Pn, alpha, stages[stage, STAGE_BETA] + msum)
-            s_rack, rack_dir = rack_next(stage, K, timer, Pinf, dP, alpha, p_on, p_off,
-                                         min_step)
-            lin = alpha == 0.0
+            alpha, Pinf, dP, s_rack, rack_dir, lin = stage_mode(stages, stage, K, timer, Pn,
+                                                                msum, p_on, p_off, min_step)
         else:
             Pinf = (beta + msum) / alpha
             dP = Pn - Pinf
@@ -941,9 +938,9 @@ def _stub_hazard_cum(row, s):
 
 
 @callee(cache=True)
-def _stub_rack_next(stages, K, timer, A, B, alpha, p_on, p_off, min_step):
-    _left_out(A)
-    return A, 1
+def _stub_stage_mode(stages, stage, K, timer, Pn, msum, p_on, p_off, min_step):
+    _left_out(Pn)
+    return Pn, Pn, Pn, Pn, np.int64(1), False
 
 
 @callee(cache=True)
@@ -974,7 +971,7 @@ run_one_queue_distance_norack = _variant(
     run_one_queue.py_func, "run_one_queue_distance_norack",
     {"clock_candidate": _stub_clock_candidate, "closed_time_switch": _stub_closed_time,
      "closed_time_lam": _stub_closed_time, "hazard_cum": _stub_hazard_cum,
-     "rack_next": _stub_rack_next, "open_cross_lin": _stub_open_cross_lin,
+     "stage_mode": _stub_stage_mode, "open_cross_lin": _stub_open_cross_lin,
      "temp_open_lin": _stub_temp_open_lin},
     "run_one_queue without the time clock's hazard and the rack's modes (stubs that raise): "
     "for options[OPT_CLOCK] != CLOCK_TIME and one stage row.")

@@ -73,7 +73,7 @@ from .layout import (CASE_A, CASE_B, CASE_EPS, CASE_F, CASE_G, CASE_K, CASE_M, C
                      OPT_RECORD_STATES, RUN_SAMPLE_DT, RUN_T0, RUN_T_END, STAGE_ALPHA,
                      STAGE_BETA)
 from .queue import TH_ACCEPTED, TH_NONE, TH_PENDING, _acc_advance, _open_temp, _thin_start
-from .rack import mode_coeffs, rack_next
+from .rack import stage_mode
 from .rng import exponential, uniform01
 from .summaries import fold_event, fold_room, fold_stage_change
 from .threads import for_each_trajectory
@@ -335,11 +335,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
         rack_dir = 0
         lin = False
         if has_rack:
-            alpha = stages[stage, STAGE_ALPHA]
-            Pinf, dP = mode_coeffs(Pn, alpha, stages[stage, STAGE_BETA] + msum)
-            s_rack, rack_dir = rack_next(stage, K, timer, Pinf, dP, alpha, p_on, p_off,
-                                         min_step)
-            lin = alpha == 0.0
+            alpha, Pinf, dP, s_rack, rack_dir, lin = stage_mode(stages, stage, K, timer, Pn,
+                                                                msum, p_on, p_off, min_step)
         else:
             Pinf = (beta + msum) / alpha
             dP = Pn - Pinf

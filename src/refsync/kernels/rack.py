@@ -23,6 +23,7 @@ import math
 
 from .callee import callee
 from .flows import INF, cross, frozen_cross, open_critical, phi, pressure, temp
+from .layout import STAGE_ALPHA, STAGE_BETA
 
 
 @callee(cache=True)
@@ -194,3 +195,15 @@ def rack_next(stages, K, timer, A, B, alpha, p_on, p_off, min_step):
     if s_up <= s_dn:
         return s_up, 1
     return s_dn, -1
+
+
+@callee(cache=True, forceinline=True)
+def stage_mode(stages, stage, K, timer, Pn, msum, p_on, p_off, min_step):
+    """The mode with ``stage`` stages running, P = Pn now and the open valves' sum of m
+    ``msum`` (bar/s): (alpha, A, B, s, direction, lin), with (A, B) of :func:`mode_coeffs`
+    (P(s) = A + B exp(-alpha s), or B + A s where ``lin``: alpha = 0) and (s, direction) the
+    next stage change (:func:`rack_next`). The event-queue kernels' step over the rack."""
+    alpha = stages[stage, STAGE_ALPHA]
+    A, B = mode_coeffs(Pn, alpha, stages[stage, STAGE_BETA] + msum)
+    s, direction = rack_next(stage, K, timer, A, B, alpha, p_on, p_off, min_step)
+    return alpha, A, B, s, direction, alpha == 0.0
