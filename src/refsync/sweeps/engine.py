@@ -693,6 +693,11 @@ def run_tasks(spec, *, store, runner, job, finish, complete=None, scheduler=None
             else:
                 kthreads = threads or 1
             jobs = [job(spec, c, kthreads) for c in todo]
+            if threads_here is not None and threads is None and len(jobs) > n_threads:
+                # The last chunk on all cores: a chunk thread that finds no job left would
+                # idle while the others finish theirs (the trajectories' results do not
+                # depend on the number of kernel threads).
+                jobs[-1] = {**jobs[-1], "threads": _cores()}
             results = threads_here.results(jobs) if threads_here is not None else \
                 _execute(client, jobs, run_id, runner)
             with _progress_bar(len(chunks), len(chunks) - len(todo), progress, unit) as bar:
