@@ -17,8 +17,10 @@ Where the chunks run:
   workers' threads are the parallelism).
 * by default (``workers`` not given): threads of this process, without Dask
   (:class:`ChunkThreads`): cores // ``threads`` of them (default one per core, each chunk on
-  one kernel thread), each running the next chunk not yet taken, while this thread writes
-  the results. They share this process's imports and loaded numba kernels (a worker process
+  one kernel thread; the last chunk on all cores, so that the thread that finds no chunk
+  left lends its core), each running the next chunk not yet taken, while this thread writes
+  the results (and computes each chunk's confidence interval, :func:`chunk_interval`). They
+  share this process's imports and loaded numba kernels (a worker process
   pays about 2 s of them again, docs/performance.md), nothing is imported for Dask, and one
   chunk's Python (setting up, reducing) overlaps the other chunks' kernels; on Ctrl-C their
   running chunks are abandoned, not waited for;
