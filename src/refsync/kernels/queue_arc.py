@@ -202,8 +202,9 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                       sm_count, qstats, fold):
     """Advance trajectory r to t_stop under the arclength clock (arguments as
     :func:`refsync.kernels.queue.run_one_queue`; ``group`` and ``kg`` are not read:
-    :func:`eligible` plants share k; ``control``: the rack's p_on, p_off and min_step). ``qstats[r]``: candidates decided, rebases, switchings,
-    and the sum of open valves over switchings."""
+    :func:`eligible` plants share k; ``control``: the rack's p_on, p_off and min_step).
+    ``qstats[r]``: candidates decided, rebases, switchings, and the sum of open valves over
+    switchings."""
     t0 = times[RUN_T0]
     t_end = times[RUN_T_END]
     sample_dt = times[RUN_SAMPLE_DT]
