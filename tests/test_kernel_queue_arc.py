@@ -18,6 +18,8 @@ And exactly: a run cut into many kernel calls gives the events of one call (to r
 streamed summaries equal the event table's measures; the plants the kernel cannot bound go to
 the dense kernel. No timing here (``refsync bench ... --clock arclength``).
 """
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -25,6 +27,7 @@ from scipy import stats
 import refsync
 import refsync.simulation as S
 from refsync.benchmarking import spread_start
+from refsync.kernels import queue_arc as QA
 from refsync.model.remedies import Remedy
 from refsync.noise.thickening import NoiseSpec
 from refsync.summaries import SummarySpec
@@ -34,6 +37,18 @@ from test_kernel_large_n import (_per_event, assert_exponential, assert_same_law
 from test_noise_clocks import integrated_hazards  # noqa: E402
 
 ALPHA = 1e-3
+
+
+def two_types_plant():
+    """Eight physical cases of two types: the last four with a 20 % larger a and a 20 %
+    smaller |d| (two rate groups, each with its own speed sums and accumulator)."""
+    base = refsync.preset("physical", n_cases=8)
+    cases = list(base.cases)
+    for i in range(4, 8):
+        cases[i] = dataclasses.replace(cases[i], a=1.2 * cases[i].a, d=0.8 * cases[i].d)
+    return dataclasses.replace(base, cases=tuple(cases), name="two case types")
+
+
 SETTINGS = {
     # plant, eps, start, horizon (s), trajectories, events compared
     "paper": (lambda: refsync.preset("paper"), 0.2, [[4.95, 1.0, 0.068]], 900.0, 1500, 6),
@@ -42,6 +57,9 @@ SETTINGS = {
                                                      0.1), None, 400.0, 1500, 8),
     # the compressor rack: stage changes are events of their own, P linear with no stage
     "store, rack": (lambda: refsync.preset("store"), 0.2, None, 400.0, 1500, 8),
+    # rate groups: every case its own k (ten groups), and two case types (two groups)
+    "ten, distinct k": (lambda: hetero_plant(10, vary_k=True), 0.2, None, 400.0, 1500, 8),
+    "eight, two case types": (two_types_plant, 0.2, None, 400.0, 1500, 8),
 }
 
 
@@ -62,6 +80,8 @@ def test_same_law_as_dense(setting, monkeypatch):
     make, eps, init, t_end, n, j_max = SETTINGS[setting]
     plant = make()
     init = init or [spread_start(plant)]
+    assert QA.eligible(*S.pack_plant(plant, np.broadcast_to(eps, (plant.n_cases,))), None,
+                       np.asarray(init, dtype=float))
     queue = run(plant, t_end, init, "queue", monkeypatch, eps=eps, n=n, seed=101)
     dense = run(plant, t_end, init, "dense", monkeypatch, eps=eps, n=n, seed=202)
     assert_same_law(queue, dense, plant, n, j_max)
@@ -94,12 +114,13 @@ def test_comparison_detects_a_wrong_clock(monkeypatch):
     assert min(stats.ks_2samp(a[j][0], b[j][0]).pvalue for j in (1, 2, 3)) < 1e-6
 
 
-def test_integrated_hazard_is_exponential(monkeypatch):
+@pytest.mark.parametrize("vary_k", [False, True])
+def test_integrated_hazard_is_exponential(vary_k, monkeypatch):
     """H0: the integrated hazard (speed of all coordinates over the gap, recomputed by
     quadrature along the exact flow) from a facet's activation to its switching is iid
     Exp(1) per (case, facet): one-sample KS at ALPHA, at least 300 switchings per group (four
-    heterogeneous cases, per-case eps)."""
-    plant = hetero_plant(4)
+    heterogeneous cases, per-case eps; ``vary_k``: each its own k, four rate groups)."""
+    plant = hetero_plant(4, vary_k=vary_k)
     eps = (0.1, 0.2, 0.3, 0.15)
     res = run(plant, 6e4, [spread_start(plant)], "queue", monkeypatch, eps=eps, n=2, seed=31)
     assert_exponential(integrated_hazards(plant, res, np.asarray(eps), "arclength"), 8)
@@ -115,6 +136,13 @@ def test_does_not_depend_on_the_cuts(n_cases, t_end, high_p, monkeypatch):
     call, to rounding."""
     plant, init = cut_test_start(n_cases, high_p)
     assert_cut_invariant(plant, init, t_end, monkeypatch)
+
+
+def test_does_not_depend_on_the_cuts_with_rate_groups(monkeypatch):
+    """The same with ten cases of ten open-valve rates (ten groups' sums and accumulators,
+    rebuilt at each call's start)."""
+    plant = hetero_plant(10, vary_k=True)
+    assert_cut_invariant(plant, [spread_start(plant)], 5e3, monkeypatch)
 
 
 def test_does_not_depend_on_the_cuts_with_a_rack(monkeypatch):
@@ -208,9 +236,10 @@ def test_streamed_summaries_equal_the_event_table(monkeypatch):
 
 
 def test_plants_it_cannot_bound_take_the_dense_kernel(monkeypatch):
-    """Distinct open-valve rates, a noise-free case, a remedy: the dense kernel, as before
-    (the queue is forced where it applies). (A start outside a band is refused by simulate's
-    input check whatever the kernel.)"""
+    """A noise-free case, a remedy: the dense kernel, as before; distinct open-valve rates
+    (rate groups) take the queue since the tenth session (the queue is forced where it
+    applies). (A start outside a band is refused by simulate's input check whatever the
+    kernel.)"""
     monkeypatch.setattr(S, "KERNEL", "queue")
     base = hetero_plant(10)
 
@@ -222,8 +251,16 @@ def test_plants_it_cannot_bound_take_the_dense_kernel(monkeypatch):
     start = spread_start(base)
     assert kernel_of(base, start) == "queue"
     assert kernel_of(hetero_plant(10, vary_k=True), spread_start(hetero_plant(10, vary_k=True))) \
-        == "dense"
+        == "queue"
     assert kernel_of(base, start, eps=(0.0,) + (0.2,) * 9) == "dense"
     assert kernel_of(base, start, remedy=Remedy("dither", 0.4)) == "dense"
+    # not forced: few rate groups take the queue, many the dense kernel (faster there)
+    monkeypatch.setattr(S, "KERNEL", "auto")
+    assert kernel_of(hetero_plant(10, vary_k=True), spread_start(hetero_plant(10, vary_k=True))) \
+        == "dense"
+    many = refsync.preset("physical", n_cases=16)
+    two = dataclasses.replace(many, cases=tuple(
+        dataclasses.replace(c, c=1.1 * c.c) if i % 2 else c for i, c in enumerate(many.cases)))
+    assert kernel_of(two, spread_start(two)) == "queue"
     monkeypatch.setattr(S, "KERNEL", "dense")
     assert kernel_of(base, start) == "dense"

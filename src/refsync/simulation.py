@@ -84,6 +84,21 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
                                          or not np.any(eps > 0))
 
 
+# queue_arc's cost per candidate grows with its rate groups (cases sharing a, k and g): at
+# N = 1000 (physical preset, 4e3 s) 4.7e5 events/s with 1 group, 2.2e5 with 8, 7.7e4 with
+# 32; with every case its own group it was 30 times slower than the dense kernel (157 against
+# 4.9e3 events/s; 8.3e3 against 4.1e4 at N = 100). It takes plants with at most this many
+# groups and at least ARC_CASES_PER_GROUP cases per group (docs/performance.md).
+ARC_MAX_GROUPS = 32
+ARC_CASES_PER_GROUP = 8
+
+
+def _few_rate_groups(cases) -> bool:
+    n_groups = len(np.unique(cases[:, [LY.CASE_A, LY.CASE_K, LY.CASE_G]], axis=0))
+    return n_groups == 1 or (n_groups <= ARC_MAX_GROUPS
+                             and n_groups * ARC_CASES_PER_GROUP <= cases.shape[0])
+
+
 def _queue_arc():
     from .kernels import queue_arc  # imported where a run may take it
     return queue_arc
@@ -313,6 +328,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
             # (with a rack its pressure bound is loose: the dense kernel is faster up to
             # about 8 cases, 1.1e6 against 4.7e5 events/s at 2; docs/performance.md)
             and (not has_rack or N > SMALL_MAX_CASES or KERNEL == "queue")
+            and (KERNEL == "queue" or _few_rate_groups(cases))
             and _queue_arc().eligible(cases, stage_table, control, remedy, x))
         # The queue and small-N kernels fold the events themselves: no event buffers
         # (record_states then says whether P or the event time is folded).

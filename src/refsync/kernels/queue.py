@@ -994,7 +994,9 @@ def run_ensemble_queue(t_stop, times, options, cs, stages, control, group, kg, x
     rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
     status[rows] = RUNNING
     if int(options[OPT_CLOCK]) == CLOCK_ARCLENGTH:
-        from .queue_arc import run_one_queue_arc as run_one  # (imports this module)
+        from .queue_arc import rate_groups  # (imports this module)
+        from .queue_arc import run_one_queue_arc as run_one
+        group, kg = rate_groups(cs)  # its groups share a, k and g, not k alone
     elif uses_distance_norack(options, stages):
         run_one = run_one_queue_distance_norack
     else:

@@ -29,11 +29,13 @@ speed is evaluated only at a candidate, in O(1):
 * **Open valve:** the frozen flow at the pressure of the range that cools fastest bounds its
   temperature from below (:func:`refsync.kernels.queue._thin_start`, with the target E / C):
   C / gap_low dominates w, and a candidate is kept with probability (c / C) (gap_low / gap).
-* **The speed in O(1).** The plants here share a, k = a + c and g across cases (their
-  bands, loads, f and pressure steps may differ). A closed valve stored at t_i has
+* **The speed in O(groups).** Cases that share a, k = a + c and g form a rate group
+  (:func:`rate_groups`; their bands, loads, f and pressure steps may differ), with sums and
+  an accumulator of their own; the speed is the sum over the groups of the terms below
+  (one group on the presets, so O(1) there). A closed valve stored at t_i has
   ``T_i' = D_i exp(-a (t - t_i))`` (D_i = b_i - a T_i(t_i)); an open one
-  ``T_i' = h - k E_i Z_i``, with ``h = g (P - P_c - k Y)`` common to all (Y the open valves'
-  accumulator around P_c, :mod:`refsync.kernels.queue`), ``E_i = exp(-k (t - t_i))`` and
+  ``T_i' = h - k E_i Z_i``, with ``h = g (P - P_c - k Y)`` common to its group (Y the
+  group's open-valve accumulator around P_c, :mod:`refsync.kernels.queue`), ``E_i = exp(-k (t - t_i))`` and
   ``Z_i = T_i(t_i) - (f_i + g P_c) / k - g Y(t_i)``. So
   ``sum T_i'^2 = e_a^2 V + n h^2 - 2 h k e_k W_1 + k^2 e_k^2 W_2`` with
   ``e_x = exp(-x (t - t_b))`` and the sums V = sum D_i^2 exp(2 a (t_i - t_b)), W_1 =
@@ -123,8 +125,8 @@ def pressure_range(stages, p_on, min_step, m_all, P0):
 
 def eligible(cases: np.ndarray, stages: np.ndarray, control: np.ndarray, remedy,
              x: np.ndarray) -> bool:
-    """Whether a run can take this kernel: eps > 0 for every case and no remedy; a, k and g
-    shared by all cases (f may differ: it cancels from the open valves' common term h); a
+    """Whether a run can take this kernel: eps > 0 for every case and no remedy; a > 0 and
+    k > 0 (cases that share a, k and g share their speed sums: :func:`rate_groups`); a
     pressure range that holds at all later times (:func:`pressure_range`; with a rack too);
     every case's closed flow heading above T_u + eps (b / a) and its open flow below
     T_l - eps at every pressure of that range (so that the temperatures stay in their bands);
@@ -135,8 +137,6 @@ def eligible(cases: np.ndarray, stages: np.ndarray, control: np.ndarray, remedy,
     g, f, m, eps = cases[:, CASE_G], cases[:, CASE_F], cases[:, CASE_M], cases[:, CASE_EPS]
     Tl, Tu = cases[:, CASE_TL], cases[:, CASE_TU]
     if not (np.all(eps > 0.0) and np.all(a > 0.0) and np.all(k > 0.0)):
-        return False
-    if not all(np.all(v == v[0]) for v in (a, k, g)):
         return False
     N = cases.shape[0]
     T, P = x[:, :N], x[:, N]
@@ -175,25 +175,37 @@ def _temp(valve_q, Tref, d, Yref, Y, a, b, k, g, f, Pc):
 
 
 @callee(cache=True)
-def _speed_sums(Vr, Tref, b, f, a, k, g, Pc, t1, t2):
-    """The speed sums (V, W_1, W_2) of every valve stored at the sums' base time (so each
-    term's exponential is 1), and each valve's own terms in t1, t2 (see the module
-    docstring): a closed valve's squared rate D^2, an open one's Z and Z^2."""
-    V = 0.0
-    W1 = 0.0
-    W2 = 0.0
+def _speed_sums(Vr, Tref, b, f, group, gt, Pc, t1, t2, V, W1, W2, nop):
+    """The speed sums V, W_1, W_2 of each rate group (rows of ``gt``: a, k, g) from every
+    valve stored at the sums' base time (so each term's exponential is 1), the open valves
+    per group ``nop``, and each valve's own terms in t1, t2 (see the module docstring): a
+    closed valve's squared rate D^2, an open one's Z and Z^2."""
+    V[:] = 0.0
+    W1[:] = 0.0
+    W2[:] = 0.0
+    nop[:] = 0
     for q in range(Vr.shape[0]):
+        p = group[q]
         if Vr[q]:
-            t1[q] = Tref[q] - (f[q] + g * Pc) / k
+            t1[q] = Tref[q] - (f[q] + gt[p, 2] * Pc) / gt[p, 1]
             t2[q] = t1[q] * t1[q]
-            W1 += t1[q]
-            W2 += t2[q]
+            W1[p] += t1[q]
+            W2[p] += t2[q]
+            nop[p] += 1
         else:
-            d = b[q] - a * Tref[q]
+            d = b[q] - gt[p, 0] * Tref[q]
             t1[q] = 0.0
             t2[q] = d * d
-            V += t2[q]
-    return V, W1, W2
+            V[p] += t2[q]
+
+
+def rate_groups(cases: np.ndarray):
+    """Each case's rate group (int64 [N]) and the groups' (a, k, g) (float64 [G, 3]): the
+    cases that share a, k = a + c and g share their speed sums and their open valves'
+    accumulator."""
+    rates = np.ascontiguousarray(cases[:, [CASE_A, CASE_K, CASE_G]])
+    table, group = np.unique(rates, axis=0, return_inverse=True)
+    return group.reshape(-1).astype(np.int64), np.ascontiguousarray(table, dtype=np.float64)
 
 
 @njit(cache=True, nogil=True, no_cfunc_wrapper=True)
@@ -201,8 +213,9 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                       clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
                       sm_count, qstats, fold):
     """Advance trajectory r to t_stop under the arclength clock (arguments as
-    :func:`refsync.kernels.queue.run_one_queue`; ``group`` and ``kg`` are not read:
-    :func:`eligible` plants share k; ``control``: the rack's p_on, p_off and min_step).
+    :func:`refsync.kernels.queue.run_one_queue`, but ``group`` and ``kg`` from
+    :func:`rate_groups`: each case's group and the groups' (a, k, g); ``control``: the
+    rack's p_on, p_off and min_step).
     ``qstats[r]``: candidates decided, rebases, switchings, and the sum of open valves over
     switchings."""
     t0 = times[RUN_T0]
@@ -217,9 +230,11 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     Tl = np.ascontiguousarray(cs[:, CASE_TL])
     Tu = np.ascontiguousarray(cs[:, CASE_TU])
     eps = np.ascontiguousarray(cs[:, CASE_EPS])
-    A = cs[0, CASE_A]
-    Kk = cs[0, CASE_K]
-    G = cs[0, CASE_G]
+    a = np.ascontiguousarray(cs[:, CASE_A])
+    k = np.ascontiguousarray(cs[:, CASE_K])
+    g = np.ascontiguousarray(cs[:, CASE_G])
+    gt = kg                    # the rate groups' (a, k, g), rows of rate_groups
+    NG = gt.shape[0]
     K = stages.shape[0] - 1
     has_rack = K >= 1
     p_on = control[CTRL_P_ON]
@@ -269,7 +284,9 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     P_lo = clock_state[r, CLK_P_LO]
     P_hi = clock_state[r, CLK_P_HI]
     span = 1e-12 * (abs(P_lo) + abs(P_hi) + 1.0)
-    Pstar = P_hi + span if G < 0.0 else P_lo - span
+    pstar = np.empty(N)        # bar, the end of the range where each open valve cools fastest
+    for q in range(N):
+        pstar[q] = P_hi + span if g[q] < 0.0 else P_lo - span
     if has_rack:
         # |P'| = |-alpha(s) P + beta(s) + sum of open m|: affine, at most at a corner
         C2 = 0.0
@@ -283,14 +300,19 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     for q in range(N):
         lo = Tl[q] - eps[q]
         up = Tu[q] + eps[q]
-        mq = max(abs(b[q] - A * lo), abs(b[q] - A * up))
+        mq = max(abs(b[q] - a[q] * lo), abs(b[q] - a[q] * up))
         for P in (P_lo, P_hi):
-            mq = max(mq, abs(G * P + f[q] - Kk * lo), abs(G * P + f[q] - Kk * up))
+            mq = max(mq, abs(g[q] * P + f[q] - k[q] * lo), abs(g[q] * P + f[q] - k[q] * up))
         C2 += mq * mq
     C = math.sqrt(C2) * (1.0 + C_SLACK) + 1e-300
 
     # Every valve stored now; the candidates restored (from the previous call) or started.
-    Y = 0.0
+    Y = np.zeros(NG)           # each group's open-valve accumulator (around Pc)
+    Ys = np.zeros(NG)          # ... at a candidate or a sample
+    V = np.zeros(NG)           # each group's speed sums and open valves
+    W1 = np.zeros(NG)
+    W2 = np.zeros(NG)
+    nop = np.zeros(NG, dtype=np.int64)
     Pc = Pn
     tb = t_now
     nh = np.int64(0)
@@ -303,13 +325,15 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
             th_at[q] = noise[r, NOISE_THIN_SF, q]
             th_gl[q] = noise[r, NOISE_THIN_SIG, q]
         else:
-            s_new, th_gl[q] = _candidate(Vr[q], Tr[q], A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q],
-                                         eps[q], lev[q], C)
+            s_new, th_gl[q] = _candidate(Vr[q], Tr[q], a[q], b[q], k[q], g[q], f[q], pstar[q],
+                                         Tl[q], Tu[q], eps[q], lev[q], C)
             th_at[q] = t_now + s_new
             th_st[q] = TH_PENDING
         nh = heap_push(hk, hi, nh, th_at[q], q)
-    V, W1, W2 = _speed_sums(Vr, Tref, b, f, A, Kk, G, Pc, t1, t2)
-    rmax = max(A, Kk)
+    _speed_sums(Vr, Tref, b, f, group, gt, Pc, t1, t2, V, W1, W2, nop)
+    rmax = 0.0
+    for q in range(N):
+        rmax = max(rmax, a[q], k[q])
 
     zero_steps = 0
     while t_now < t_stop:
@@ -321,14 +345,15 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
             # sums from the stored states: their terms all start at 1 again.
             for q in range(N):
                 d = (t_now - tref[q]) + (tc - cref[q])
-                Tref[q] = _temp(Vr[q], Tref[q], d, Yref[q], Y, A, b[q], Kk, G, f[q], Pc)
+                Tref[q] = _temp(Vr[q], Tref[q], d, Yref[q], Y[group[q]], a[q], b[q], k[q], g[q],
+                                f[q], Pc)
                 tref[q] = t_now
                 cref[q] = tc
                 Yref[q] = 0.0
-            Y = 0.0
+            Y[:] = 0.0
             Pc = Pn
             tb = t_now + tc
-            V, W1, W2 = _speed_sums(Vr, Tref, b, f, A, Kk, G, Pc, t1, t2)
+            _speed_sums(Vr, Tref, b, f, group, gt, Pc, t1, t2, V, W1, W2, nop)
             qstats[r, 1] += 1
         # The mode: P(s) = Pinf + dP exp(-alpha s), or Pn + Pinf s where alpha = 0 (no stage
         # running; kernels/rack.py), up to the rack's next stage change s_rack.
@@ -364,7 +389,6 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                 rack_fires = False
         if switching and th_st[q] == TH_PENDING:
             # Decide the candidate from the state and the speed at it (no time passes).
-            Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s_q, lin)
             if lin:
                 Ps = Pn + Pinf * s_q
                 dPs = Pinf
@@ -372,17 +396,22 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                 e_p = math.exp(-alpha * s_q)
                 Ps = Pinf + dP * e_p
                 dPs = alpha * dP * e_p
-            h = G * (Ps - Pc - Kk * Ys)
             el = (t_now - tb) + (tc + s_q)
-            ek = math.exp(-Kk * el)
-            ea = math.exp(-A * el)
-            S = (ea * ea * V + n_open * h * h - 2.0 * h * Kk * ek * W1 + Kk * Kk * ek * ek * W2
-                 + dPs * dPs)
+            S = 0.0
+            for p in range(NG):
+                ag, kk, gg = gt[p, 0], gt[p, 1], gt[p, 2]
+                Ys[p] = _acc_advance(Y[p], kk, Pc, Pinf, dP, alpha, s_q, lin)
+                h = gg * (Ps - Pc - kk * Ys[p])
+                ek = math.exp(-kk * el)
+                ea = math.exp(-ag * el)
+                S += (ea * ea * V[p] + nop[p] * h * h - 2.0 * h * kk * ek * W1[p]
+                      + kk * kk * ek * ek * W2[p])
+            S += dPs * dPs
             c = math.sqrt(S) if S > 0.0 else 0.0
             d = (t_now - tref[q]) + (tc - cref[q]) + s_q
             qstats[r, 0] += 1
             if Vr[q]:
-                Tq = _open_temp(Tref[q], d, Yref[q], Ys, Kk, G, f[q], Pc)
+                Tq = _open_temp(Tref[q], d, Yref[q], Ys[group[q]], k[q], g[q], f[q], Pc)
                 gap = Tq - (Tl[q] - eps[q])
                 if gap <= 0.0 or th_gl[q] <= 0.0:
                     keep = True  # at the forced point (rounding)
@@ -391,12 +420,12 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                 else:
                     keep = uniform01(rs) * gap < c * th_gl[q]
             else:
-                Tq = temp_closed(Tref[q], A, b[q], d)
+                Tq = temp_closed(Tref[q], a[q], b[q], d)
                 # at its forced point (rounding) it switches; else with probability c / C
                 keep = Tq >= Tu[q] + eps[q] or uniform01(rs) < -c * th_gl[q]
             if not keep:
-                s_new, th_gl[q] = _candidate(Vr[q], Tq, A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q],
-                                             eps[q], exponential(rs), C)
+                s_new, th_gl[q] = _candidate(Vr[q], Tq, a[q], b[q], k[q], g[q], f[q], pstar[q],
+                                             Tl[q], Tu[q], eps[q], exponential(rs), C)
                 th_at[q] = th_at[q] + s_new
                 q, nh = heap_pop(hk, hi, nh)
                 nh = heap_push(hk, hi, nh, th_at[q], q)
@@ -413,12 +442,13 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                     counts[r, CNT_STATUS] = BUFFER_FULL
                     break
                 s = tau - t_now
-                Ys = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, s, lin)
+                for p in range(NG):
+                    Ys[p] = _acc_advance(Y[p], gt[p, 1], Pc, Pinf, dP, alpha, s, lin)
                 k_s = sm_count[r]
                 for p in range(N):
                     d = (t_now - tref[p]) + (tc - cref[p]) + s
-                    sm_x[r, k_s, p] = _temp(Vr[p], Tref[p], d, Yref[p], Ys, A, b[p], Kk, G,
-                                            f[p], Pc)
+                    sm_x[r, k_s, p] = _temp(Vr[p], Tref[p], d, Yref[p], Ys[group[p]], a[p], b[p],
+                                            k[p], g[p], f[p], Pc)
                     sm_v[r, k_s, p] = Vr[p]
                 sm_x[r, k_s, N] = Pn + Pinf * s if lin else Pinf + dP * math.exp(-alpha * s)
                 sm_count[r] = k_s + 1
@@ -426,7 +456,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
 
         # Advance the accumulator, P and the clock over the step.
         if step > 0.0:
-            Y = _acc_advance(Y, Kk, Pc, Pinf, dP, alpha, step, lin)
+            for p in range(NG):
+                Y[p] = _acc_advance(Y[p], gt[p, 1], Pc, Pinf, dP, alpha, step, lin)
             Pn = Pn + Pinf * step if lin else Pinf + dP * math.exp(-alpha * step)
         if has_rack:
             timer += step
@@ -443,8 +474,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                     if record_states:
                         for p in range(N):
                             dp = (t_now - tref[p]) + (tc - cref[p])
-                            xs[p] = _temp(Vr[p], Tref[p], dp, Yref[p], Y, A, b[p], Kk, G,
-                                          f[p], Pc)
+                            xs[p] = _temp(Vr[p], Tref[p], dp, Yref[p], Y[group[p]], a[p], b[p],
+                                          k[p], g[p], f[p], Pc)
                     record_event(r, t_now, counts[r, CNT_J], np.int64(RACK_CASE),
                                  np.int8(1 if rack_dir > 0 else 0), stage, xs, Pn,
                                  record_states, ev_real, ev_int, ev_count)
@@ -468,7 +499,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
         # The switching of q at t_now.
         q, nh = heap_pop(hk, hi, nh)
         d = (t_now - tref[q]) + (tc - cref[q])
-        Tq = _temp(Vr[q], Tref[q], d, Yref[q], Y, A, b[q], Kk, G, f[q], Pc)
+        gq = group[q]
+        Tq = _temp(Vr[q], Tref[q], d, Yref[q], Y[gq], a[q], b[q], k[q], g[q], f[q], Pc)
         v = 1 - Vr[q]
         Vr[q] = v
         msum += m[q] if v else -m[q]
@@ -480,28 +512,30 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
         tref[q] = t_now
         cref[q] = tc
         Tref[q] = Tq
-        Yref[q] = Y
+        Yref[q] = Y[gq]
         w = (t_now - tb) + tc
         if v:
-            V -= t2[q]
+            V[gq] -= t2[q]
             n_open += 1
-            t1[q] = (Tq - (f[q] + G * Pc) / Kk - G * Y) * math.exp(Kk * w)
+            nop[gq] += 1
+            t1[q] = (Tq - (f[q] + g[q] * Pc) / k[q] - g[q] * Y[gq]) * math.exp(k[q] * w)
             t2[q] = t1[q] * t1[q]
-            W1 += t1[q]
-            W2 += t2[q]
+            W1[gq] += t1[q]
+            W2[gq] += t2[q]
         else:
-            W1 -= t1[q]
-            W2 -= t2[q]
+            W1[gq] -= t1[q]
+            W2[gq] -= t2[q]
             n_open -= 1
+            nop[gq] -= 1
             t1[q] = 0.0
-            dq = (b[q] - A * Tq) * math.exp(A * w)
+            dq = (b[q] - a[q] * Tq) * math.exp(a[q] * w)
             t2[q] = dq * dq
-            V += t2[q]
-        if n_open == 0:
-            W1 = 0.0
-            W2 = 0.0
-        s_new, th_gl[q] = _candidate(v, Tq, A, b[q], Kk, G, f[q], Pstar, Tl[q], Tu[q], eps[q],
-                                     U, C)
+            V[gq] += t2[q]
+        if nop[gq] == 0:
+            W1[gq] = 0.0
+            W2[gq] = 0.0
+        s_new, th_gl[q] = _candidate(v, Tq, a[q], b[q], k[q], g[q], f[q], pstar[q], Tl[q], Tu[q],
+                                     eps[q], U, C)
         th_at[q] = t_now + (tc + s_new)
         th_st[q] = TH_PENDING
         nh = heap_push(hk, hi, nh, th_at[q], q)
@@ -514,7 +548,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
                         xs[p] = Tq
                         continue
                     dp = (t_now - tref[p]) + (tc - cref[p])
-                    xs[p] = _temp(Vr[p], Tref[p], dp, Yref[p], Y, A, b[p], Kk, G, f[p], Pc)
+                    xs[p] = _temp(Vr[p], Tref[p], dp, Yref[p], Y[group[p]], a[p], b[p], k[p],
+                                  g[p], f[p], Pc)
             record_event(r, t_now, counts[r, CNT_J], np.int64(q), Vr[q], stage, xs, Pn,
                          record_states, ev_real, ev_int, ev_count)
         elif fold_events:
@@ -523,7 +558,8 @@ def run_one_queue_arc(r, t_stop, times, options, cs, stages, control, group, kg,
     # Write the lazily held states and the candidates back.
     for q in range(N):
         d = (t_now - tref[q]) + (tc - cref[q])
-        Tr[q] = _temp(Vr[q], Tref[q], d, Yref[q], Y, A, b[q], Kk, G, f[q], Pc)
+        Tr[q] = _temp(Vr[q], Tref[q], d, Yref[q], Y[group[q]], a[q], b[q], k[q], g[q], f[q],
+                      Pc)
         noise[r, NOISE_THIN, q] = float(th_st[q])
         noise[r, NOISE_THIN_SF, q] = th_at[q]
         noise[r, NOISE_THIN_SIG, q] = th_gl[q]
@@ -544,6 +580,7 @@ def run_ensemble_queue_arc(t_stop, times, options, cs, stages, control, group, k
     rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
     status[rows] = RUNNING
     t_stop = float(t_stop)
+    group, kg = rate_groups(cs)  # (the arguments group and kg: the queue's k groups)
     args = (t_stop, times, options, cs, stages, control, group, kg, x, valve, clock_state,
             counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, qstats, fold)
     for_each_trajectory(lambda r: run_one_queue_arc(r, *args), rows, threads)
