@@ -85,10 +85,10 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
 
 
 # queue_arc's cost per candidate grows with its rate groups (cases sharing a, k and g): at
-# N = 1000 (physical preset, 4e3 s) 4.7e5 events/s with 1 group, 2.2e5 with 8, 7.7e4 with
-# 32; with every case its own group it was 30 times slower than the dense kernel (157 against
-# 4.9e3 events/s; 8.3e3 against 4.1e4 at N = 100). It takes plants with at most this many
-# groups and at least ARC_CASES_PER_GROUP cases per group (docs/performance.md).
+# N = 1000 (benchmarks/arclength_groups.py) 4.8e5 events/s with 1 group, 2.4e5 with 8, 8.3e4
+# with 32; with every case its own group no faster than the dense kernel, and 30 times slower
+# on a heterogeneous plant (docs/performance.md). It takes plants with at most this many
+# groups and at least ARC_CASES_PER_GROUP cases per group.
 ARC_MAX_GROUPS = 32
 ARC_CASES_PER_GROUP = 8
 
