@@ -140,15 +140,17 @@ def test_threads_give_identical_events(monkeypatch):
 def test_the_clocks_kernels(monkeypatch):
     """Beyond SMALL_MAX_CASES every clock takes the event queue (arclength: kernels/
     queue_arc.py, the store preset's rack too) where the cases share their rates; a rack
-    plant of at most SMALL_MAX_CASES cases runs arclength on the dense kernel (faster there);
+    plant of fewer than ARC_RACK_MIN_CASES cases runs arclength on the dense kernel (faster);
     at N = 2 without a rack the small-N kernels (kernels/small.py, kernels/small_clock.py)."""
     monkeypatch.setattr(S, "KERNEL", "auto")
     for plant, kernels in ((refsync.preset("physical", n_cases=S.SMALL_MAX_CASES + 1),
                             {"arclength": "queue", "time": "queue", "distance": "queue"}),
                            (refsync.preset("store"),
                             {"arclength": "queue", "time": "queue", "distance": "queue"}),
-                           (refsync.preset("store", n_cases=S.SMALL_MAX_CASES),
+                           (refsync.preset("store", n_cases=S.ARC_RACK_MIN_CASES - 1),
                             {"arclength": "dense", "time": "queue", "distance": "queue"}),
+                           (refsync.preset("store", n_cases=S.ARC_RACK_MIN_CASES),
+                            {"arclength": "queue", "time": "queue", "distance": "queue"}),
                            (refsync.preset("paper"), {"arclength": "small_clock",
                                                       "time": "small_clock",
                                                       "distance": "small"})):

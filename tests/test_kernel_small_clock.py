@@ -107,11 +107,11 @@ def test_dispatch(monkeypatch):
         big = refsync.preset("physical", n_cases=S.SMALL_MAX_CASES + 1)
         assert kernel_of(big, [spread_start(big)], NoiseSpec(0.1, clock=clock)) == \
             LARGE_N_KERNEL[clock]
-        # a rack: the event queue beyond SMALL_MAX_CASES (arclength: kernels/queue_arc.py),
-        # arclength on the dense kernel up to it
+        # a rack: the event queue (arclength: kernels/queue_arc.py from ARC_RACK_MIN_CASES
+        # cases, the dense kernel below)
         store = refsync.preset("store")
         assert kernel_of(store, [spread_start(store)], NoiseSpec(0.1, clock=clock)) == "queue"
-        small_store = refsync.preset("store", n_cases=S.SMALL_MAX_CASES)
+        small_store = refsync.preset("store", n_cases=S.ARC_RACK_MIN_CASES - 1)
         expected = "queue" if clock == "time" else "dense"
         assert kernel_of(small_store, [spread_start(small_store)],
                          NoiseSpec(0.1, clock=clock)) == expected

@@ -91,6 +91,9 @@ def _use_queue_kernel(method: int, clock: int, eps, has_rack: bool = False,
 # groups and at least ARC_CASES_PER_GROUP cases per group.
 ARC_MAX_GROUPS = 32
 ARC_CASES_PER_GROUP = 8
+# A plant with a rack takes queue_arc from this many cases (the store preset: 7.8e5 against
+# 1.1e6 events/s on the dense kernel at 2 cases, 6.2e5 against 4.2e5 at 4).
+ARC_RACK_MIN_CASES = 4
 
 
 def _few_rate_groups(cases) -> bool:
@@ -325,9 +328,9 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
         K.init_levels(method, clock, cases, x, valve, noise_state, rng)
         use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy) or (
             KERNEL != "dense" and method == K.METHOD_EXACT and clock == K.CLOCK_ARCLENGTH
-            # (with a rack its pressure bound is loose: the dense kernel is faster up to
-            # about 8 cases, 1.1e6 against 4.7e5 events/s at 2; docs/performance.md)
-            and (not has_rack or N > SMALL_MAX_CASES or KERNEL == "queue")
+            # (with a rack its pressure bound is loose: the dense kernel is faster below
+            # ARC_RACK_MIN_CASES, 1.1e6 against 7.8e5 events/s at 2; docs/performance.md)
+            and (not has_rack or N >= ARC_RACK_MIN_CASES or KERNEL == "queue")
             and (KERNEL == "queue" or _few_rate_groups(cases))
             and _queue_arc().eligible(cases, stage_table, control, remedy, x))
         # The queue and small-N kernels fold the events themselves: no event buffers

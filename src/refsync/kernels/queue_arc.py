@@ -97,30 +97,37 @@ def pressure_range(stages, p_on, min_step, m_all, P0):
     * below: every stage s >= 1 heads for at least beta(s) / alpha(s); with no stage running
       P moves at beta(0) + (open m) >= beta(0) (alpha(0) = 0) or heads for beta(0) / alpha(0).
       So P >= min(P0, beta(s) / alpha(s)), if beta(0) >= 0 where alpha(0) = 0.
-    * above: once P >= p_on a stage starts within min_step (the wait since the last change),
-      and again each min_step while P stays there; none stops above p_off. At stage s, P >=
-      p_on rises at most max(0, beta(s) + m_all - alpha(s) p_on) bar/s, so an excursion above
-      p_on (or above P0) rises by at most min_step times the sum of these over s < K, and at
-      stage K P heads for at most (beta(K) + m_all) / alpha(K)."""
+    * above: P exceeds max(P0, p_on) only in an excursion above p_on, in which a stage starts
+      within min_step (the wait since the last change) and again each min_step, and none
+      stops (that needs P <= p_off). P is at most the flow with every valve open, which moves
+      monotonically in each stage's mode; so from max(P0, p_on) at no stage, each stage
+      s < K for min_step (P kept where the flow would fall: a stage may come sooner), then
+      stage K's Pinf bound it. (Starting at a later stage, or lower, gives less: each step
+      is monotone in P and never lowers it.)"""
     K = stages.shape[0] - 1
     if K == 0:
         alpha = stages[0, STAGE_ALPHA]
         beta = stages[0, STAGE_BETA]
         return min(P0, beta / alpha), max(P0, (beta + m_all) / alpha)
     lo = P0
-    hi = P0
-    rise = 0.0
     for st in range(K + 1):
         alpha = stages[st, STAGE_ALPHA]
         beta = stages[st, STAGE_BETA]
         if alpha > 0.0:
             lo = min(lo, beta / alpha)
-            hi = max(hi, (beta + m_all) / alpha)
         elif st >= 1 or beta < 0.0:
             return -INF, INF
-        if st < K:
-            rise += min_step * max(0.0, beta + m_all - alpha * p_on)
-    return lo, max(hi, max(P0, p_on) + rise)
+    hi = max(P0, p_on)
+    for st in range(K):
+        alpha = stages[st, STAGE_ALPHA]
+        beta = stages[st, STAGE_BETA]
+        if alpha > 0.0:
+            p_inf = (beta + m_all) / alpha
+            end = p_inf + (hi - p_inf) * math.exp(-alpha * min_step)
+        else:
+            end = hi + (beta + m_all) * min_step
+        hi = max(hi, end)
+    return lo, max(hi, (stages[K, STAGE_BETA] + m_all) / stages[K, STAGE_ALPHA])
 
 
 def eligible(cases: np.ndarray, stages: np.ndarray, control: np.ndarray, remedy,
