@@ -96,9 +96,9 @@ def compile_callees(kernel: str, first: int | None = None) -> None:
 
 def start(kernel: str, dispatcher) -> forked.Child:
     """Fork a child compiling ``kernel``'s callees ahead, unless ``dispatcher`` (the kernel
-    itself) is compiled in this process or cached, or forking is not possible; returns at once (``Child(None)`` where no
-    child was started). Wait for it (:meth:`refsync.forked.Child.wait`) once the kernel has
-    been called."""
+    itself) is compiled in this process or cached, or forking is not possible; returns at
+    once (``Child(None)`` where no child was started). Wait for it
+    (:meth:`refsync.forked.Child.wait`) once the kernel has been called."""
     if dispatcher.overloads or cached(dispatcher):
         # (compiled or loaded in this process already: no index to read, 0.5 ms a call)
         return forked.Child(None)

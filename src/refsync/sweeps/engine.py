@@ -20,8 +20,8 @@ Where the chunks run:
   one kernel thread; the last chunk on all cores, so that the thread that finds no chunk
   left lends its core), each running the next chunk not yet taken, while this thread writes
   the results (and computes each chunk's confidence interval, :func:`chunk_interval`). They
-  share this process's imports and loaded numba kernels (a worker process
-  pays about 2 s of them again, docs/performance.md), nothing is imported for Dask, and one
+  share this process's imports and loaded numba kernels (a worker process pays about 2 s of
+  them again, docs/performance.md), nothing is imported for Dask, and one
   chunk's Python (setting up, reducing) overlaps the other chunks' kernels; on Ctrl-C their
   running chunks are abandoned, not waited for;
 * ``workers`` > 1: a ``distributed.LocalCluster`` of that many single-threaded worker
@@ -575,7 +575,7 @@ def _progress_bar(total: int, done: int, enabled: bool, unit: str):
     if not enabled:
         return _NoBar()
     from tqdm import tqdm
-    return tqdm(total=total, initial=done, disable=not enabled, unit=unit, desc="sweep",
+    return tqdm(total=total, initial=done, unit=unit, desc="sweep",
                 file=sys.stderr, dynamic_ncols=True, smoothing=0.1, leave=False)
 
 
@@ -637,8 +637,9 @@ def run_sweep(spec: SweepSpec | None = None, *, store, scheduler: str | None = N
             st.write_summary(result.summary_layout() or result.summary_dataset())
         return result
     return run_tasks(spec, store=store, runner=run_chunk, job=_job, finish=finish,
-                     complete=chunk_interval, scheduler=scheduler, workers=workers, threads=threads, progress=progress,
-                     extend=extend, connect_timeout=connect_timeout, src=src)
+                     complete=chunk_interval, scheduler=scheduler, workers=workers,
+                     threads=threads, progress=progress, extend=extend,
+                     connect_timeout=connect_timeout, src=src)
 
 
 def run_tasks(spec, *, store, runner, job, finish, complete=None, scheduler=None, workers=None,
