@@ -97,7 +97,7 @@ ARC_RACK_MIN_CASES = 4
 
 
 def _few_rate_groups(cases) -> bool:
-    n_groups = len(np.unique(cases[:, [LY.CASE_A, LY.CASE_K, LY.CASE_G]], axis=0))
+    n_groups = _queue_arc().rate_groups(cases)[1].shape[0]  # the groups the kernel forms
     return n_groups == 1 or (n_groups <= ARC_MAX_GROUPS
                              and n_groups * ARC_CASES_PER_GROUP <= cases.shape[0])
 
