@@ -2,11 +2,15 @@
 ``preload``): they ignore SIGINT, so a terminal's Ctrl-C, which reaches the whole process
 group, stops only the process that runs the sweep; it closes the cluster, which stops them.
 Without this each worker dies of its own KeyboardInterrupt and its nanny restarts it while
-the cluster closes."""
+the cluster closes. They also keep freed memory for reuse, as the ``refsync`` command does
+(:mod:`refsync.allocator`)."""
 import signal
 import threading
 
+from refsync.allocator import keep_freed_memory
+
 
 def dask_setup(worker):  # noqa: ARG001 - Dask's preload hook
+    keep_freed_memory()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)

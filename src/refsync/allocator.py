@@ -1,0 +1,48 @@
+"""The C allocator of a refsync process: freed memory kept for reuse, not handed back.
+
+Why: glibc's malloc returns large blocks to the system when they are freed (blocks over its
+mmap threshold, 128 KiB at first and rising with the blocks freed, and a heap top over its
+trim threshold), so the next array of that size is new memory and every one of its 4 KiB
+pages costs a page fault on first touch, about 2 us each on this project's machines. A
+sweep chunk allocates and frees a few MB of arrays (the kernel's dwell-run buffers, the
+runs gathered from them, their split into sync and desync): 1,400 to 1,800 page faults a
+chunk, 3 ms of its 11 ms of Python (``benchmarks/page_faults.py``), on the cores the
+kernels need. With the thresholds raised the same memory is reused: 5 faults a chunk.
+
+:func:`keep_freed_memory` raises them for the process (glibc's ``mallopt``): blocks up to
+:data:`MMAP_THRESHOLD` come from the heap, and up to :data:`TRIM_THRESHOLD` of freed heap
+stays mapped. Larger blocks (a 1000-case event table) are mapped and unmapped as before, so
+a process keeps at most about TRIM_THRESHOLD per allocator arena beyond what it uses. The
+``refsync`` command calls it at its start, and so do a sweep's Dask workers
+(:mod:`refsync.sweeps._worker_setup`); the library leaves a caller's process as it is.
+Elsewhere than glibc (macOS, musl) it does nothing.
+"""
+from __future__ import annotations
+
+import sys
+
+MMAP_THRESHOLD = 32 << 20   # bytes: glibc's largest (4 MiB * sizeof(long))
+TRIM_THRESHOLD = 128 << 20  # bytes
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
+_done = False
+
+
+def keep_freed_memory() -> bool:
+    """Raise glibc's mmap and trim thresholds for this process (see the module docstring);
+    True where they were set (once per process; later calls return the first answer)."""
+    global _done
+    if _done is not False:
+        return bool(_done)
+    _done = None
+    if sys.platform.startswith("linux"):
+        import ctypes  # here: ctypes is 3 ms of import, and only Linux uses it
+        try:
+            libc = ctypes.CDLL(None)  # the process's own symbols, libc's among them
+            mallopt = libc.mallopt
+        except (OSError, AttributeError):
+            mallopt = None
+        if mallopt is not None and hasattr(libc, "gnu_get_libc_version"):  # glibc only
+            mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+            _done = bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and \
+                bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+    return bool(_done)

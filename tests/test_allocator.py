@@ -1,0 +1,48 @@
+"""refsync.allocator: freed blocks are reused, not page-faulted in anew (fresh processes:
+the thresholds are process-wide)."""
+import subprocess
+import sys
+
+import pytest
+
+# Five 4 MB arrays allocated and freed ten times over; the page faults of the ten rounds.
+ROUNDS = """
+import resource, sys
+import numpy as np
+if sys.argv[1] == "tuned":
+    from refsync.allocator import keep_freed_memory
+    assert keep_freed_memory()
+def rounds(k):
+    for _ in range(k):
+        arrays = [np.ones(500_000) for _ in range(5)]
+        del arrays
+rounds(1)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+rounds(10)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+def _faults(mode: str) -> int:
+    out = subprocess.run([sys.executable, "-c", ROUNDS, mode], capture_output=True, text=True,
+                         check=True)
+    return int(out.stdout.split()[-1])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt: Linux")
+def test_freed_blocks_are_reused():
+    # 10 rounds x 20 MB = 50,000 pages: the default hands the blocks back (a fault per page
+    # on each round), the raised thresholds reuse them
+    default, tuned = _faults("default"), _faults("tuned")
+    assert default > 10_000
+    assert tuned < 500
+
+
+def test_the_command_sets_them(monkeypatch):
+    import refsync.allocator as allocator
+    from refsync.cli.main import main
+    calls = []
+    monkeypatch.setattr(allocator, "keep_freed_memory", lambda: calls.append(1) or True)
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert calls == [1]
