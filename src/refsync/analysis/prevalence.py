@@ -167,10 +167,12 @@ def confidence_interval(values, method: str = "t", confidence: float = 0.95,
     if np.all(x == x[0]):
         return mean, mean, mean
     if method == "t":
-        # the Student-t quantile (scipy.stats.t.ppf calls the same stdtrit; importing
-        # scipy.stats costs each sweep worker about 0.6 s)
-        from scipy.special import stdtrit
-        half = stdtrit(len(x) - 1, 0.5 + confidence / 2) * np.std(x, ddof=1) / math.sqrt(len(x))
+        # the Student-t quantile, scipy.special.stdtrit's (scipy.stats.t.ppf calls the same;
+        # importing scipy.stats costs each sweep worker about 0.6 s), kept between processes
+        # (refsync.analysis.t_quantile: importing scipy.special is 0.2 to 0.29 s)
+        from .t_quantile import t_quantile
+        half = t_quantile(len(x) - 1, 0.5 + confidence / 2) * np.std(x, ddof=1) / \
+            math.sqrt(len(x))
         lo, hi = mean - half, mean + half
     elif method == "bca":
         from scipy import stats

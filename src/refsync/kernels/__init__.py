@@ -115,7 +115,8 @@ from pathlib import Path as _Path
 
 def _numba_cache_dir(folder=None) -> str:
     """Where numba caches the compiled kernels: a folder named after a hash of every source
-    file of this package, ``$XDG_CACHE_HOME/refsync/numba-<hash>`` (``~/.cache`` without it).
+    file of this package, ``$XDG_CACHE_HOME/refsync/numba-<hash>`` (``~/.cache`` without it;
+    :mod:`refsync.cache`).
 
     Why: numba's ``cache=True`` checks only the compiled function's own source file, so a
     change in a callee defined in another file (``flows.py``, ``hazard.py``, ...) would
@@ -126,8 +127,8 @@ def _numba_cache_dir(folder=None) -> str:
     for path in sorted(_Path(folder or _Path(__file__).parent).glob("*.py")):
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
-    base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
-    return _os.path.join(base, "refsync", f"numba-{digest.hexdigest()[:16]}")
+    from ..cache import cache_root
+    return _os.path.join(cache_root(), f"numba-{digest.hexdigest()[:16]}")
 
 
 if not _os.environ.get("NUMBA_CACHE_DIR"):
