@@ -21,7 +21,7 @@ from refsync.kernels import ensemble as K
 from refsync.kernels import layout as LY
 from refsync.kernels import small as SM
 from refsync.summaries import empty_fold
-from refsync.kernels.rng import seed_states
+from refsync.noise.streams import seed_states
 from refsync.model.config import plant_from_dict
 from refsync.model.remedies import Remedy
 from refsync.noise.thickening import NoiseSpec

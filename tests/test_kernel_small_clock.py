@@ -35,7 +35,7 @@ from refsync.kernels import ensemble as K
 from refsync.kernels import layout as LY
 from refsync.kernels import small as SM
 from refsync.kernels import small_clock as SC
-from refsync.kernels.rng import seed_states
+from refsync.noise.streams import seed_states
 from refsync.model.presets import PAPER_CASE
 from refsync.model.remedies import Remedy
 from refsync.noise.thickening import NoiseSpec

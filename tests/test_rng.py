@@ -1,11 +1,11 @@
-"""The random streams' seeding: ``kernels.rng.seed_states`` restates numpy's SeedSequence on
-arrays (all of a chunk's streams at once); it must give numpy's states bit for bit, for
-seeds of one to seven 32-bit words and for trajectory indices up to 2**32 and past it (the
-per-child fallback)."""
+"""The random streams' seeding: ``refsync.noise.streams.seed_states`` restates numpy's
+SeedSequence on arrays (all of a chunk's streams at once); it must give numpy's states bit for
+bit, for seeds of one to seven 32-bit words and for trajectory indices up to 2**32 and past it
+(the per-child fallback)."""
 import numpy as np
 import pytest
 
-from refsync.kernels.rng import seed_states
+from refsync.noise.streams import seed_states
 
 
 def numpys_states(seed: int, n: int, offset: int) -> np.ndarray:
@@ -47,6 +47,7 @@ def test_a_chunk_is_the_slice_of_the_whole():
 
 def test_a_wrong_hash_constant_is_caught(monkeypatch):
     # the comparison has power: one constant off and no state matches numpy's
-    import refsync.kernels.rng as rng
+    import refsync.noise.streams as rng
     monkeypatch.setattr(rng, "_MULT_B", rng._MULT_B ^ 2)
     assert not (seed_states(1, 10) == numpys_states(1, 10, 0)).all(axis=1).any()
+

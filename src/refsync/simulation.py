@@ -15,7 +15,7 @@ from .kernels import ahead as KA
 from .kernels import ensemble as K
 from .kernels import layout as LY
 from .kernels import small as SK
-from .kernels.rng import seed_states
+from .noise.streams import seed_states
 from .model.parameters import Plant
 from .model.remedies import Remedy
 from .noise.thickening import CLOCK_CODE, METHOD_CODE, NoiseSpec
