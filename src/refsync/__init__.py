@@ -8,12 +8,8 @@ The public API (see ``docs/api.md``)::
     run = refsync.simulate(plant, t_end=5000.0, init=[0, 2.5, 0.068])
     run.events                                       # pandas DataFrame, one row per switching
 """
-from importlib.metadata import PackageNotFoundError, version as _version
-
-try:
-    __version__ = _version("refsync")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+unknown"
+# From the package itself, not importlib.metadata (25 to 40 ms of every command's start).
+from ._version import __version__  # noqa: F401
 
 from .errors import RefsyncError, InputError, ZenoError  # noqa: E402
 

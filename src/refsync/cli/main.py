@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from .. import interrupt
+from .. import __version__, interrupt
 from ..errors import InputError, RefsyncError
 
 # Each command lives in its own module refsync.cli.<module> as a click command named ``command``.
@@ -79,7 +79,7 @@ def _module_exists(module: str) -> bool:
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"],
                                               "show_default": True})
 @click.option("--debug", is_flag=True, help="Show tracebacks on errors.")
-@click.version_option(package_name="refsync")
+@click.version_option(version=__version__, package_name="refsync")
 @click.pass_context
 def cli(ctx, debug):
     """refsync: stochastic analysis of synchronization in supermarket refrigeration systems."""
