@@ -128,3 +128,68 @@ def test_version_guard():
     assert cache_load._version("0.70.0rc1") == (0, 70)
     lo, hi = cache_load.CHECKED_NUMBA
     assert not lo <= cache_load._version("0.70.0") < hi
+
+
+# -- numba's extension scan ---------------------------------------------------------------
+EXT_SCRIPT = '''
+import json, os
+import refsync.kernels
+import numba
+from numba.core import entrypoints
+marked = entrypoints._already_initialized
+
+
+@numba.njit
+def first(x):  # numba's first compilation: it runs its extensions' init here
+    return x + 1
+
+
+first(1)
+print(json.dumps({"marked_before": marked, "ext_ran": os.path.exists(os.environ["EXT_MARK"])}))
+'''
+
+
+def _ext_run(tmp_path, with_extension: bool, opt_out=False):
+    site = tmp_path / "site"
+    site.mkdir(exist_ok=True)
+    if with_extension:  # a distribution that declares a numba extension, as pip installs one
+        (site / "fakeext.py").write_text(
+            "import os\n\ndef init():\n    open(os.environ['EXT_MARK'], 'w').close()\n")
+        info = site / "fakeext-0.1.dist-info"
+        info.mkdir(exist_ok=True)
+        (info / "METADATA").write_text("Metadata-Version: 2.1\nName: fakeext\nVersion: 0.1\n")
+        (info / "entry_points.txt").write_text("[numba_extensions]\ninit = fakeext:init\n")
+    env = dict(os.environ, EXT_MARK=str(tmp_path / "ran"),
+               PYTHONPATH=os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]))
+    env.pop(cache_load.OPT_OUT, None)
+    if opt_out:
+        env[cache_load.OPT_OUT] = "1"
+    p = subprocess.run([sys.executable, "-c", EXT_SCRIPT], env=env, capture_output=True,
+                       text=True, cwd=tmp_path, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_no_declared_extension_skips_numbas_scan(tmp_path):
+    if cache_load.numba_extension_declared() is not False:
+        pytest.skip("this environment declares a numba extension or hides its distributions")
+    assert _ext_run(tmp_path, False) == {"marked_before": True, "ext_ran": False}
+    assert _ext_run(tmp_path, False, opt_out=True) == {"marked_before": False, "ext_ran": False}
+
+
+def test_a_declared_extension_is_initialized_by_numba(tmp_path):
+    assert _ext_run(tmp_path, True) == {"marked_before": False, "ext_ran": True}
+
+
+def test_the_scan_finds_the_declaration(tmp_path, monkeypatch):
+    info = tmp_path / "x-1.dist-info"
+    info.mkdir()
+    monkeypatch.setattr(sys, "path", [str(tmp_path)])
+    assert cache_load.numba_extension_declared() is False
+    (info / "entry_points.txt").write_text("[console_scripts]\nx = x:main\n")
+    assert cache_load.numba_extension_declared() is False
+    (info / "entry_points.txt").write_text("[numba_extensions]\ninit = x:init\n")
+    assert cache_load.numba_extension_declared() is True
+    (tmp_path / "lib.zip").write_bytes(b"PK")
+    monkeypatch.setattr(sys, "path", [str(tmp_path / "lib.zip"), str(tmp_path)])
+    assert cache_load.numba_extension_declared() is None

@@ -16,9 +16,16 @@ refreshes the typing and target contexts before it types anything, and
 ``BaseContext.get_function`` refreshes on a miss). A cache miss goes on to numba's compiler
 as before; the loaded machine code is the same.
 
+Also numba's scan for extensions (:func:`skip_empty_extension_scan`): before its first
+compilation or cache load numba runs the ``init`` entry point of every installed
+``numba_extensions``, found through ``importlib.metadata.entry_points()``, which reads the
+metadata of every installed distribution: 47 ms with this project's 180. Where a scan of the
+``entry_points.txt`` files on ``sys.path`` (5 ms) finds no distribution that declares one,
+numba's scan is marked done; where it finds one, or cannot tell, numba scans as before.
+
 Guarded: installed only for the numba versions it was checked against
 (:data:`CHECKED_NUMBA`) and where the names it relies on exist; ``REFSYNC_NUMBA_REFRESH=1``
-in the environment leaves numba as it is. ``tests/test_cache_load.py`` checks a load that
+in the environment leaves numba as it is (both changes). ``tests/test_cache_load.py`` checks a load that
 allocates (NRT), a compilation after such a load (the refresh then happens), and that a
 refsync run gives the same events either way.
 """
@@ -73,8 +80,59 @@ def install() -> bool:
     load_overload.__doc__ = cache.load_overload.__doc__
     load_overload.__wrapped__ = cache.load_overload
     cache.load_overload = load_overload
+    skip_empty_extension_scan()
     _installed = True
     return True
+
+
+def numba_extension_declared() -> bool | None:
+    """Whether an installed distribution declares a ``numba_extensions`` entry point, from
+    the ``entry_points.txt`` of each ``*.dist-info`` and ``*.egg-info`` folder on
+    ``sys.path`` (where ``importlib.metadata`` finds them): True, False, or None where this
+    scan cannot tell (an import hook of its own that finds distributions, a zip file or an
+    unreadable folder on ``sys.path``)."""
+    import sys
+    from importlib.machinery import PathFinder
+    if any(hasattr(f, "find_distributions") and f is not PathFinder for f in sys.meta_path):
+        return None
+    for entry in sys.path:
+        path = entry or os.getcwd()
+        if not os.path.isdir(path):
+            if os.path.exists(path):
+                return None  # a zip file or an egg
+            continue
+        try:
+            names = os.listdir(path)
+        except OSError:
+            return None
+        for name in names:
+            if not name.endswith((".dist-info", ".egg-info")):
+                continue
+            try:
+                with open(os.path.join(path, name, "entry_points.txt"), encoding="utf-8",
+                          errors="replace") as f:
+                    if "numba_extensions" in f.read():
+                        return True
+            except OSError:
+                pass  # no entry points (or an egg-info file)
+    return False
+
+
+def skip_empty_extension_scan() -> bool:
+    """Mark numba's extension scan done where no installed distribution declares a numba
+    extension (see the module docstring); True if marked now or before."""
+    try:
+        from numba.core import entrypoints
+    except ImportError:  # pragma: no cover - another numba layout
+        return False
+    if not hasattr(entrypoints, "_already_initialized") or not hasattr(entrypoints, "init_all"):
+        return False  # pragma: no cover - another numba layout
+    if entrypoints._already_initialized:
+        return True
+    if numba_extension_declared() is False:
+        entrypoints._already_initialized = True
+        return True
+    return False
 
 
 def installed() -> bool:
