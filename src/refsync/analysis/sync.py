@@ -434,13 +434,17 @@ class DwellTimes:
                            ("desync", self.desync_s, self.censored_desync_s)):
             have = len(x) > 0
             out[f"{name}_mean_s"] = float(np.mean(x)) if have else float("nan")
-            # One copy, partitioned in place by both (the order statistics, hence the values,
-            # are those of x): a sweep's summary sorts millions of dwell times.
-            work = np.array(x, dtype=float)
-            out[f"{name}_median_s"] = float(np.median(work, overwrite_input=True)) if have \
-                else float("nan")
-            out[f"{name}_p90_s"] = float(np.percentile(work, 90, overwrite_input=True)) \
-                if have else float("nan")
+            # The median and the 90th percentile from one partition of one copy (numpy's
+            # linear quantiles; the median is np.median's but for the last bit where the two
+            # middle values' mean rounds otherwise, about 1 in 60,000 even-length samples): a
+            # sweep's summary orders millions of dwell times, at its end, on one core
+            # (2 x 1.15 million at n = 3000: 37 against 46 to 67 ms).
+            if have:
+                med, p90 = np.quantile(np.array(x, dtype=float), [0.5, 0.9],
+                                       overwrite_input=True)
+                out[f"{name}_median_s"], out[f"{name}_p90_s"] = float(med), float(p90)
+            else:
+                out[f"{name}_median_s"] = out[f"{name}_p90_s"] = float("nan")
             out[f"{name}_max_s"] = float(np.max(x)) if have else float("nan")
             out[f"n_{name}_episodes"] = int(len(x))
             out[f"n_{name}_censored"] = int(len(c))

@@ -486,10 +486,13 @@ def decoded_chunk(result: dict) -> dict:
     for k in ("f", "ci_low", "ci_high"):
         x = _chunk_scalar(result, k)
         out[k] = None if np.isnan(x) else x
+    # The result's own arrays, not copies: the writer drops the result after the write, and a
+    # copy of a chunk's 1.2 MB of dwell samples cost the writing thread 1 ms a chunk (the
+    # allocation's page faults included), beside the kernels.
     for k, arr in result.get("per_trajectory", {}).items():
-        out["per_trajectory"][k] = np.array(arr)
+        out["per_trajectory"][k] = np.asarray(arr)
     for k, arr in result.get("arrays", {}).items():
-        out["arrays"][k] = np.array(arr).reshape(-1)
+        out["arrays"][k] = np.asarray(arr).reshape(-1)
     return out
 
 
