@@ -91,8 +91,8 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
     interrupt.install()
-    from ..allocator import keep_freed_memory
-    keep_freed_memory()  # freed arrays reused, not page-faulted in anew (refsync.allocator)
+    from ..process import tune
+    tune()  # freed memory reused, fewer cycle collections (refsync.process)
     try:
         # make_context + invoke rather than cli.main, which turns KeyboardInterrupt into a
         # bare Abort (losing the message of an interrupted sweep) and prints a blank line.

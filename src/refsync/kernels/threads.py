@@ -97,7 +97,7 @@ def for_each_trajectory(run_one, rows, threads: int | None = None, run_block=Non
     seconds (the first a single trajectory, to time one). Why: between two calls the thread
     takes Python's GIL back, and where another thread runs Python (a sweep's writes) it
     waited for it at every trajectory: 7 % of a sweep's kernel seconds went by with the
-    kernel threads neither running nor done (``benchmarks/gil_blocks.py``)."""
+    kernel threads neither running nor done (``benchmarks/sweep_overheads.py --gil``)."""
     rows = [int(r) for r in rows]
     threads = kernel_threads() if threads is None else int(threads)
     threads = max(1, min(threads, len(rows)))

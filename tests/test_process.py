@@ -1,5 +1,5 @@
-"""refsync.allocator: freed blocks are reused, not page-faulted in anew (fresh processes:
-the thresholds are process-wide)."""
+"""refsync.process: freed blocks are reused, not page-faulted in anew (fresh processes: the
+thresholds are process-wide), and the collector runs less often."""
 import subprocess
 import sys
 
@@ -10,7 +10,7 @@ ROUNDS = """
 import resource, sys
 import numpy as np
 if sys.argv[1] == "tuned":
-    from refsync.allocator import keep_freed_memory
+    from refsync.process import keep_freed_memory
     assert keep_freed_memory()
 def rounds(k):
     for _ in range(k):
@@ -39,10 +39,22 @@ def test_freed_blocks_are_reused():
 
 
 def test_the_command_sets_them(monkeypatch):
-    import refsync.allocator as allocator
+    import refsync.process as process
     from refsync.cli.main import main
     calls = []
-    monkeypatch.setattr(allocator, "keep_freed_memory", lambda: calls.append(1) or True)
+    monkeypatch.setattr(process, "tune", lambda: calls.append(1))
     with pytest.raises(SystemExit):
         main(["--version"])
     assert calls == [1]
+
+
+def test_collect_less_raises_the_thresholds():
+    import gc
+
+    from refsync.process import GC_THRESHOLD, collect_less
+    before = gc.get_threshold()
+    try:
+        collect_less()
+        assert gc.get_threshold() == GC_THRESHOLD and GC_THRESHOLD[0] > before[0]
+    finally:
+        gc.set_threshold(*before)
