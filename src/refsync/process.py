@@ -11,8 +11,9 @@ trim threshold), so the next array of that size is new memory and every one of i
 pages costs a page fault on first touch, about 2 us each on this project's machines. A
 sweep chunk allocates and frees a few MB of arrays (the kernel's dwell-run buffers, the
 runs gathered from them, their split into sync and desync): 1,400 to 1,800 page faults a
-chunk, 3 ms of its 11 ms of Python (``benchmarks/sweep_overheads.py --faults``), on the cores the
-kernels need. With the thresholds raised the same memory is reused: 5 faults a chunk.
+chunk, 3 ms of its 11 ms of Python (``benchmarks/sweep_overheads.py --faults``), on the
+cores the kernels need. With the thresholds raised the same memory is reused: 5 faults a
+chunk.
 
 :func:`keep_freed_memory` raises them for the process (glibc's ``mallopt``): blocks up to
 :data:`MMAP_THRESHOLD` come from the heap, and up to :data:`TRIM_THRESHOLD` of freed heap
@@ -25,9 +26,9 @@ The cycle collector
 Why: a command's start creates some 10^5 Python objects (numba's types and dispatchers, the
 kernels' modules), and Python's collector, run every 700 new container objects, went through
 them 142 times on a sweep's start, 45 to 51 ms with one full collection, on the path before
-the kernels start (``benchmarks/sweep_overheads.py --faults``). :func:`collect_less` raises the first
-generation's threshold to :data:`GC_THRESHOLD`: one or two collections instead. Cycles are
-still collected; a process holds at most that many more young objects (a few MB).
+the kernels start (``benchmarks/sweep_overheads.py --gc``). :func:`collect_less` raises the
+first generation's threshold to :data:`GC_THRESHOLD`: one or two collections instead.
+Cycles are still collected; a process holds at most that many more young objects (a few MB).
 """
 from __future__ import annotations
 

@@ -4,10 +4,10 @@ Why: the t interval of every prevalence estimate needs t_{p, df} (``scipy.specia
 and importing scipy.special costs 0.2 to 0.29 s of CPU (scipy 1.17: its array-API layer
 clones numpy and so imports numpy.f2py, numpy.testing and numpy.ma). In a sweep that import
 ran on the thread that writes the results, beside the kernel threads, on the cores they need
-(``benchmarks/sweep_overheads.py --t-quantile``). A quantile depends only on (df, p), and a sweep asks for
-the same few again and again (its chunk size and n, at 0.975), so the values scipy gave are
-kept in a small JSON file in refsync's cache folder (:func:`refsync.cache.cache_root`), under
-scipy's version; a process that finds its value there does not import scipy.special. The
+(``benchmarks/sweep_overheads.py --t-quantile``). A quantile depends only on (df, p), and a
+sweep asks for the same few again and again (its chunk size and n, at 0.975), so the values
+scipy gave are kept in a small JSON file in refsync's cache folder
+(:func:`refsync.cache.cache_root`), under scipy's version; a process that finds its value there does not import scipy.special. The
 values are scipy's own, bit for bit (JSON keeps a float's shortest repr, which reads back to
 the same double).
 

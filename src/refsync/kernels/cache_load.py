@@ -25,9 +25,9 @@ numba's scan is marked done; where it finds one, or cannot tell, numba scans as 
 
 Guarded: installed only for the numba versions it was checked against
 (:data:`CHECKED_NUMBA`) and where the names it relies on exist; ``REFSYNC_NUMBA_REFRESH=1``
-in the environment leaves numba as it is (both changes). ``tests/test_cache_load.py`` checks a load that
-allocates (NRT), a compilation after such a load (the refresh then happens), and that a
-refsync run gives the same events either way.
+in the environment leaves numba as it is (both changes). ``tests/test_cache_load.py`` checks a
+load that allocates (NRT), a compilation after such a load (the refresh then happens), that a
+refsync run gives the same events either way, and that a declared extension is initialized.
 """
 from __future__ import annotations
 
