@@ -7,9 +7,9 @@ ran on the thread that writes the results, beside the kernel threads, on the cor
 (``benchmarks/sweep_overheads.py --t-quantile``). A quantile depends only on (df, p), and a
 sweep asks for the same few again and again (its chunk size and n, at 0.975), so the values
 scipy gave are kept in a small JSON file in refsync's cache folder
-(:func:`refsync.cache.cache_root`), under scipy's version; a process that finds its value there does not import scipy.special. The
-values are scipy's own, bit for bit (JSON keeps a float's shortest repr, which reads back to
-the same double).
+(:func:`refsync.cache.cache_root`), under scipy's version; a process that finds its value
+there does not import scipy.special. The values are scipy's own, bit for bit (JSON keeps a
+float's shortest repr, which reads back to the same double).
 
 A file that cannot be read or written (a read-only home, a corrupt file) costs only the
 import: the value comes from scipy as before. ``REFSYNC_T_CACHE=0`` turns the file off.
