@@ -86,7 +86,7 @@ def fold_rate(repeat: int):
           f"{RC.refops(loop, in_loops=True)['incref']}")
 
 
-ENTRY_POINTS = ("run_rows_small", "run_one_small_clock", "run_one_queue",
+ENTRY_POINTS = ("run_one_small", "run_one_small_clock", "run_one_queue",
                 "run_one_queue_distance_norack", "run_one_exact")
 
 

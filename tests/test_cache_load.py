@@ -95,7 +95,7 @@ res = refsync.simulate(refsync.preset("paper"), 5e3, [0.0, 1.0, 15.0],
                        noise=NoiseSpec(epsilon=0.1), n=2, seed=3, progress=False)
 ev = res.events
 print(json.dumps({"installed": cache_load.installed(),
-                  "hits": sum(small.run_rows_small.stats.cache_hits.values()),
+                  "hits": sum(small.run_one_small.stats.cache_hits.values()),
                   "t": np.asarray(ev["t"], float).tolist(),
                   "T_1": np.asarray(ev["T_1"], float).tolist()}))
 '''

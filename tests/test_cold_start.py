@@ -123,7 +123,7 @@ def test_compiled_ahead_are_the_signatures_reproduce_runs():
         C.compile_here(plant)
         C.compile_child(plant, refsync.NoiseSpec(epsilon=cfg.epsilon, clock=cfg.clock))
         ahead = signatures()
-        for name in ("small.run_rows_small", "intensity.exact_intensity_kernel",
+        for name in ("small.run_one_small", "intensity.exact_intensity_kernel",
                      "intensity.samples_intensity_kernel", "intensity.dense_kernel"):
             assert ahead[name], name
         reproduce_figure4(cfg)
@@ -152,7 +152,7 @@ def test_the_child_loads_the_crossing_fallback_compiled_here(tmp_path):
         assert other.status == 0 and C.cached(flows.open_cross) and not flows.open_cross.signatures
         with compiles() as compiled:
             C.compile_child(refsync.preset("paper"), refsync.NoiseSpec(epsilon=0.1))
-        assert "run_rows_small" in compiled, compiled
+        assert "run_one_small" in compiled, compiled
         assert "open_cross" not in compiled and "_open_cross_search" not in compiled, compiled
         assert "halley_bracketed" not in compiled, compiled
         assert flows.open_cross.stats.cache_hits, flows.open_cross.stats

@@ -68,11 +68,11 @@ def test_a_first_simulate_forks_the_child_and_reaps_it(tmp_path):
             raise AssertionError("a child is left")
         except ChildProcessError:
             pass  # reaped
-        assert ahead.cached(flows.open_cross) and ahead.cached(SK.run_rows_small)
+        assert ahead.cached(flows.open_cross) and ahead.cached(SK.run_one_small)
         second = run()
         assert forks == [1], forks  # cached now: no child
         assert first.events.equals(second.events)
-        assert not ahead.start("small", SK.run_rows_small).active
+        assert not ahead.start("small", SK.run_one_small).active
         print("ok")
     """, {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "REFSYNC_COMPILE_AHEAD": "1"})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
@@ -96,7 +96,7 @@ def test_the_small_kernel_loads_every_callee_compiled_ahead(tmp_path):
             simulation.simulate(plant, 300.0, [spread_start(plant)],
                                 noise=refsync.NoiseSpec(0.1), n=2, seed=1, threads=1,
                                 sample_dt=0.5, progress=False)
-        assert "run_rows_small" in names, names
+        assert "run_one_small" in names, names
         again = [d.py_func.__name__ for d in listed if d.py_func.__qualname__ in names]
         assert not again, again
         assert all(len(d.signatures) == 1 for d in listed), [d.signatures for d in listed]

@@ -43,44 +43,6 @@ def test_an_exception_in_a_call_is_raised_and_stops_the_others():
     assert len(ran) < 1000
 
 
-
-def test_one_thread_takes_blocks_sized_by_the_time_per_trajectory(monkeypatch):
-    """With ``run_block``, one thread runs the rows in blocks (the first a single row, then
-    about BLOCK_S seconds each), every row once and in order; per-row calls do not happen."""
-    import time
-
-    import refsync.kernels.threads as T
-    monkeypatch.setattr(T, "BLOCK_S", 0.01)
-    blocks, seen = [], []
-
-    def run_block(rows, lo, hi):
-        blocks.append(hi - lo)
-        seen.extend(int(r) for r in rows[lo:hi])
-        time.sleep(0.001 * (hi - lo))  # 1 ms a trajectory: blocks of about 10
-
-    for_each_trajectory(lambda r: pytest.fail("a per-row call"), range(5, 60), 1,
-                        run_block=run_block)
-    assert seen == list(range(5, 60))
-    assert blocks[0] == 1 and 1 < max(blocks) <= 12 and len(blocks) < 20
-
-
-def test_several_threads_call_per_row_with_run_block():
-    seen = []
-    lock = threading.Lock()
-
-    def run_one(r):
-        with lock:
-            seen.append(r)
-    for_each_trajectory(run_one, range(30), 2, run_block=lambda *a: pytest.fail("a block"))
-    assert sorted(seen) == list(range(30))
-
-
-def test_a_failing_block_is_raised():
-    def run_block(rows, lo, hi):
-        raise ValueError(f"rows {lo}:{hi}")
-    with pytest.raises(ValueError, match="rows 0:1"):
-        for_each_trajectory(None, range(10), 1, run_block=run_block)
-
 def _queue_run(plant, noise, monkeypatch, variant):
     from refsync import simulation as S
     from refsync.kernels import queue as Q

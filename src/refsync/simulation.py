@@ -323,7 +323,7 @@ def simulate(plant: Plant, t_end: float, init, *, valves=None, noise: NoiseSpec 
     if small_clock:
         from .kernels import small_clock as SCK  # imported where a run takes it
     ahead = KA.start("small_clock", SCK.run_one_small_clock) if small_clock else \
-        KA.start("small", SK.run_rows_small) if use_small else KA.forked.Child(None)
+        KA.start("small", SK.run_one_small) if use_small else KA.forked.Child(None)
     with ahead:
         K.init_levels(method, clock, cases, x, valve, noise_state, rng)
         use_queue = use_small or _use_queue_kernel(method, clock, eps, has_rack, remedy) or (

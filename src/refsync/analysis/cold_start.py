@@ -4,7 +4,7 @@ processes at once.
 Why: numba compiles a kernel when it is first called, in the calling process, one after the
 other; compilation holds the GIL (threads do not help), so on a machine with two cores one of
 them idles while the Quickstart compiles. The simulation kernel
-(:func:`refsync.kernels.small.run_rows_small` with its callees, the noise's first draws) is
+(:func:`refsync.kernels.small.run_one_small` with its callees, the noise's first draws) is
 needed first and costs the most; the curve-intensity kernels
 (:mod:`refsync.kernels.intensity`) come later and do not depend on it. So :func:`overlapped` forks a child process
 that compiles the simulation kernels by a one-second simulation of the same kind
@@ -149,8 +149,8 @@ def compile_child(plant, noise, claims: Claims | None = None) -> None:
 def start_simulation_compile(plant, noise, claims: Claims | None = None) -> ColdStart:
     """:func:`fork_compile` of :func:`compile_child`, unless the simulation kernel is cached
     already."""
-    from ..kernels.small import run_rows_small
-    if cached(run_rows_small):
+    from ..kernels.small import run_one_small
+    if cached(run_one_small):
         return ColdStart(None)
     return fork_compile(compile_child, plant, noise, claims)
 

@@ -94,7 +94,7 @@ Compilation options (cold start: ``benchmarks/cold_start.py``, docs/performance.
   (called from Python threads) keep it.
 * Allocations: each ``np.empty``/``np.zeros``/``np.full`` signature (shape type, dtype) is a
   compile of its own (about 0.05 CPU s, and numba's allocation code 0.2 s more per
-  process): ``run_rows_small`` and ``intensity.exact_intensity_kernel`` take their work
+  process): ``run_one_small`` and ``intensity.exact_intensity_kernel`` take their work
   arrays from the caller (``small_work``, ``intensity_work``).
 * One set of argument types per callee: numba compiles a callee once per distinct argument
   types, and a constant is a type of its own (``Literal[int](0)``), also where a variable

@@ -37,7 +37,7 @@ def _callees(kernel: str):
         ints = types.Array(int64, 1, "C")
         table = types.Array(float64, 2, "C")
         # In the order the kernel's compile reaches them (init_levels first, then
-        # run_rows_small; measured with numba's compile events, one process: the crossing's
+        # run_one_small; measured with numba's compile events, one process: the crossing's
         # fallbacks about 2 s in, the samples and the event record about 3 s in):
         return [
             # halley_lazy's fallbacks: the general open-valve crossing, where the

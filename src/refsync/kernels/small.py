@@ -97,7 +97,7 @@ def _inlined(module, names):
 # so that rounding in it never hides a switching (as kernels/queue.py's bounds).
 LB_ABS = 1e-9
 LB_REL = 1e-12
-# Rows of run_rows_small's per-case work block.
+# Rows of run_one_small's per-case work block.
 (W_LV, W_TREF, W_TREF_T, W_CREF, W_SCR, W_SX, W_TX, W_XS, W_INV_A, W_TSAT, W_INV_K,
  W_INV_R) = range(12)
 W_ROWS = 12
@@ -328,7 +328,7 @@ def halley_lazy(T0, k, g, f, Pinf, dP, alpha, L, direction, lo, slow_forcing, gu
 @callee(cache=True)
 def record_samples(r, t_now, step, inclusive, tc, Pinf, dP, alpha, times, cs, work, flags, Vr,
                    counts, sm_x, sm_v, sm_count):
-    """Write the samples of :func:`run_rows_small`'s trajectory r at the sample times in
+    """Write the samples of :func:`run_one_small`'s trajectory r at the sample times in
     [t_now, t_now + step) (and t_now + step itself where ``inclusive``): s seconds into the
     mode (Pinf, dP, alpha: bar, bar, 1/s), open valves from ``work``'s T at t_now, closed ones
     lazily from their stored state (``work``'s rows, ``flags``' far row). Marks the trajectory
@@ -391,298 +391,289 @@ def record_samples(r, t_now, step, inclusive, tc, Pinf, dP, alpha, times, cs, wo
 # error_model="numpy": no zero-divisor check before each division of the inlined flows (a
 # division by zero would be a bug either way; the results are the same).
 @njit(cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
-def run_rows_small(rows, lo, hi, t_stop, times, options, cs, stages, control, x, valve,
-                   clock_state, counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v,
-                   sm_count, fold, work, memory, flags):
-    """Advance trajectories rows[lo], ..., rows[hi - 1], one after the other, to t_stop
-    (arrays: :mod:`refsync.kernels.layout`; ``control`` is not read: no rack, no remedy).
-    ``fold``: the streaming summaries' accumulators (:mod:`refsync.kernels.summaries`), into
-    which each event is folded instead of recorded when ``options[OPT_FOLD]`` is set (P at the
-    event, or its time without states), as in the event-queue kernel. ``work``, ``memory``, ``flags``: work space from the caller
-    (:func:`small_work`; one set per concurrent call, its contents not read).
+def run_one_small(r, t_stop, times, options, cs, stages, control, x, valve, clock_state,
+                  counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold,
+                  work, memory, flags):
+    """Advance trajectory r to t_stop (arrays: :mod:`refsync.kernels.layout`; ``control`` is
+    not read: no rack, no remedy). ``fold``: the streaming summaries' accumulators
+    (:mod:`refsync.kernels.summaries`), into which each event is folded instead of recorded
+    when ``options[OPT_FOLD]`` is set (P at the event, or its time without states), as in the
+    event-queue kernel. ``work``, ``memory``, ``flags``: work space from the caller
+    (:func:`small_work`; one set per concurrent call, its contents not read)."""
+    t0 = times[RUN_T0]
+    t_end = times[RUN_T_END]
+    sample_dt = times[RUN_SAMPLE_DT]
+    record_events = options[OPT_RECORD_EVENTS] != 0
+    record_states = options[OPT_RECORD_STATES] != 0
+    fold_events = options[OPT_FOLD] != 0
+    alpha = stages[0, STAGE_ALPHA]
+    beta = stages[0, STAGE_BETA]
+    N = valve.shape[1]
+    xr = x[r]
+    Tr = xr[:N]
+    Vr = valve[r]
+    lev = noise[r, NOISE_LEV]
+    ev_cap = ev_real.shape[1]
+    t_now = clock_state[r, CLK_T]
+    tc = 0.0                  # compensation: the clock is t_now + tc
+    Pn = xr[N]
 
-    Why several rows a call: between two calls the calling thread takes Python's GIL back; in
-    a sweep, whose writing thread runs Python beside the kernels, a kernel thread waited for
-    it at every trajectory (:func:`refsync.kernels.threads.for_each_trajectory` takes blocks
-    of rows where one thread runs them)."""
-    for row in range(lo, hi):
-        r = rows[row]
-        t0 = times[RUN_T0]
-        t_end = times[RUN_T_END]
-        sample_dt = times[RUN_SAMPLE_DT]
-        record_events = options[OPT_RECORD_EVENTS] != 0
-        record_states = options[OPT_RECORD_STATES] != 0
-        fold_events = options[OPT_FOLD] != 0
-        alpha = stages[0, STAGE_ALPHA]
-        beta = stages[0, STAGE_BETA]
-        N = valve.shape[1]
-        xr = x[r]
-        Tr = xr[:N]
-        Vr = valve[r]
-        lev = noise[r, NOISE_LEV]
-        ev_cap = ev_real.shape[1]
-        t_now = clock_state[r, CLK_T]
-        tc = 0.0                  # compensation: the clock is t_now + tc
-        Pn = xr[N]
+    # The per-case work arrays are rows of three blocks that the caller allocates
+    # (:func:`small_work`): each np.empty / np.zeros / np.full signature compiled here would
+    # be a compile of its own, about 0.05 CPU s, and the allocation's own code 0.2 s more
+    # (issue 12, item 3).
+    Lv = work[W_LV]           # level of the active facet, degrees C
+    Tref = work[W_TREF]       # open: temperature at t_now; closed: at tref (degrees C)
+    tref = work[W_TREF_T]     # closed: time of the stored state, s (and cref: its compensation)
+    cref = work[W_CREF]
+    scr = work[W_SCR]         # closed: crossing time relative to tref, s
+    sx = work[W_SX]           # switching time relative to t_now, s
+    tx = work[W_TX]           # open: the crossing found in the previous mode (absolute s)
+    # At an opening, the crossing found at the case's previous opening with as many other
+    # valves open (the same mode, for equal m), shifted by the change of the transient-free
+    # crossing log(A / d) / k since then, starts the iteration (the transient-free crossing
+    # alone is 50 % off; the previous opening in another mode 2 s off in a third of the
+    # openings of the paper preset, one flow evaluation more). The shift is log(A / A') / k -
+    # log(d / d') / k, from three terms of the series of log(1 + x) where |x| < 1/64 (error
+    # below x^4 / 4 / k: a guess within 1e-4 s), else from one log.
+    mem_s = memory[0]         # [q, other open valves]: crossing found then, s after it
+    mem_A = memory[1]         # A = T0 - Tinf + g dP / (alpha - k) then (degrees C)
+    mem_d = memory[2]         # d = L - Tinf then (degrees C)
+    mem_iA = memory[3]        # 1 / A, 1 / d then
+    mem_id = memory[4]
+    fresh = flags[0]          # open: not looked at since its opening
+    far = flags[1]            # |alpha - k| >= max(alpha, |k|) / 2
+    rs = rng[r]
+    xs = work[W_XS]           # states at the switching instant
+    # Per-case constants of the flows (see "The flows of the per-event loop" above).
+    inv_alpha = 1.0 / alpha  # s
+    inv_a = work[W_INV_A]     # 1/a, s
+    tsat = work[W_TSAT]       # b/a: where the closed flow tends, degrees C
+    inv_k = work[W_INV_K]     # 1/k, s
+    inv_r = work[W_INV_R]     # 1/(alpha - k), s
+    for q in range(N):
+        cref[q] = 0.0
+        tx[q] = -INF
+        fresh[q] = 0
+        for p in range(N):
+            mem_s[q, p] = -INF
+    for q in range(N):
+        a = cs[q, CASE_A]
+        k = cs[q, CASE_K]
+        inv_a[q] = 1.0 / a
+        tsat[q] = cs[q, CASE_B] / a
+        inv_k[q] = 1.0 / k
+        inv_r[q] = 1.0 / (alpha - k)
+        far[q] = abs(alpha - k) >= 0.5 * max(alpha, abs(k))
+    msum = 0.0
+    n_open = 0
+    for q in range(N):
+        e = cs[q, CASE_EPS]
+        tref[q] = t_now
+        Tref[q] = Tr[q]
+        if Vr[q]:
+            n_open += 1
+            msum += cs[q, CASE_M]
+            Lv[q] = cs[q, CASE_TL] - lev[q] if e > 0.0 else cs[q, CASE_TL]
+        else:
+            Lv[q] = cs[q, CASE_TU] + lev[q] if e > 0.0 else cs[q, CASE_TU]
+            scr[q] = closed_cross_up_inv(Tr[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
 
-        # The per-case work arrays are rows of three blocks that the caller allocates
-        # (:func:`small_work`): each np.empty / np.zeros / np.full signature compiled here would
-        # be a compile of its own, about 0.05 CPU s, and the allocation's own code 0.2 s more
-        # (issue 12, item 3).
-        Lv = work[W_LV]           # level of the active facet, degrees C
-        Tref = work[W_TREF]       # open: temperature at t_now; closed: at tref (degrees C)
-        tref = work[W_TREF_T]     # closed: time of the stored state, s (and cref: its compensation)
-        cref = work[W_CREF]
-        scr = work[W_SCR]         # closed: crossing time relative to tref, s
-        sx = work[W_SX]           # switching time relative to t_now, s
-        tx = work[W_TX]           # open: the crossing found in the previous mode (absolute s)
-        # At an opening, the crossing found at the case's previous opening with as many other
-        # valves open (the same mode, for equal m), shifted by the change of the transient-free
-        # crossing log(A / d) / k since then, starts the iteration (the transient-free crossing
-        # alone is 50 % off; the previous opening in another mode 2 s off in a third of the
-        # openings of the paper preset, one flow evaluation more). The shift is log(A / A') / k -
-        # log(d / d') / k, from three terms of the series of log(1 + x) where |x| < 1/64 (error
-        # below x^4 / 4 / k: a guess within 1e-4 s), else from one log.
-        mem_s = memory[0]         # [q, other open valves]: crossing found then, s after it
-        mem_A = memory[1]         # A = T0 - Tinf + g dP / (alpha - k) then (degrees C)
-        mem_d = memory[2]         # d = L - Tinf then (degrees C)
-        mem_iA = memory[3]        # 1 / A, 1 / d then
-        mem_id = memory[4]
-        fresh = flags[0]          # open: not looked at since its opening
-        far = flags[1]            # |alpha - k| >= max(alpha, |k|) / 2
-        rs = rng[r]
-        xs = work[W_XS]           # states at the switching instant
-        # Per-case constants of the flows (see "The flows of the per-event loop" above).
-        inv_alpha = 1.0 / alpha  # s
-        inv_a = work[W_INV_A]     # 1/a, s
-        tsat = work[W_TSAT]       # b/a: where the closed flow tends, degrees C
-        inv_k = work[W_INV_K]     # 1/k, s
-        inv_r = work[W_INV_R]     # 1/(alpha - k), s
+    zero_steps = 0
+    while t_now < t_stop:
+        if (record_events and ev_count[r] + N > ev_cap) or (fold_events and fold_room(r, fold) < N):
+            counts[r, CNT_STATUS] = BUFFER_FULL
+            break
+        Pinf = (beta + msum) * inv_alpha
+        dP = Pn - Pinf
+        s_best = INF
         for q in range(N):
-            cref[q] = 0.0
-            tx[q] = -INF
-            fresh[q] = 0
-            for p in range(N):
-                mem_s[q, p] = -INF
+            if not Vr[q]:
+                sx[q] = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
+                if sx[q] < s_best:
+                    s_best = sx[q]
         for q in range(N):
-            a = cs[q, CASE_A]
-            k = cs[q, CASE_K]
-            inv_a[q] = 1.0 / a
-            tsat[q] = cs[q, CASE_B] / a
-            inv_k[q] = 1.0 / k
-            inv_r[q] = 1.0 / (alpha - k)
-            far[q] = abs(alpha - k) >= 0.5 * max(alpha, abs(k))
-        msum = 0.0
-        n_open = 0
-        for q in range(N):
-            e = cs[q, CASE_EPS]
-            tref[q] = t_now
-            Tref[q] = Tr[q]
-            if Vr[q]:
-                n_open += 1
-                msum += cs[q, CASE_M]
-                Lv[q] = cs[q, CASE_TL] - lev[q] if e > 0.0 else cs[q, CASE_TL]
-            else:
-                Lv[q] = cs[q, CASE_TU] + lev[q] if e > 0.0 else cs[q, CASE_TU]
-                scr[q] = closed_cross_up_inv(Tr[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
-
-        zero_steps = 0
-        while t_now < t_stop:
-            if (record_events and ev_count[r] + N > ev_cap) or \
-                    (fold_events and fold_room(r, fold) < N):
-                counts[r, CNT_STATUS] = BUFFER_FULL
-                break
-            Pinf = (beta + msum) * inv_alpha
-            dP = Pn - Pinf
-            s_best = INF
-            for q in range(N):
-                if not Vr[q]:
-                    sx[q] = ((tref[q] - t_now) + (cref[q] - tc)) + scr[q]
-                    if sx[q] < s_best:
-                        s_best = sx[q]
-            for q in range(N):
-                if not Vr[q]:
-                    continue
-                kq = cs[q, CASE_K]
-                gq = cs[q, CASE_G]
-                fq = cs[q, CASE_F]
-                ikq = inv_k[q]
-                irq = inv_r[q]
-                fq_far = far[q] != 0
-                T0 = Tref[q]
-                L = Lv[q]
-                opening = fresh[q] != 0
-                fresh[q] = 0
-                A = 0.0
-                d = 0.0
-                if tx[q] == -INF:
-                    # The transient-free flow Tinf + A exp(-k s) crosses L at log(A / d) / k.
-                    Tinf = (gq * Pinf + fq) * ikq
-                    A = T0 - Tinf + gq * dP * irq
-                    d = L - Tinf
-                    ms = mem_s[q, n_open - 1]
-                    if ms > -INF:
-                        xa = (A - mem_A[q, n_open - 1]) * mem_iA[q, n_open - 1]
-                        xd = (d - mem_d[q, n_open - 1]) * mem_id[q, n_open - 1]
-                        if abs(xa) < 0.015625 and abs(xd) < 0.015625:
-                            guess = ms + ((xa - xd) - 0.5 * (xa * xa - xd * xd)
-                                          + (xa * xa * xa - xd * xd * xd) * (1.0 / 3.0)) * ikq
-                        else:
-                            guess = ms + math.log((A * mem_iA[q, n_open - 1])
-                                                  * (mem_d[q, n_open - 1] / d)) * ikq
-                    elif A > d > 0.0:
-                        guess = math.log(A / d) * ikq
-                    else:
-                        guess = -INF
-                else:
-                    # The crossing found in the previous mode is an excellent first guess.
-                    guess = tx[q] - (t_now + tc)
-                # The open flow's crossing (flows.open_cross_guess, direction -1: cooling to L),
-                # bracketed by the flows with P frozen at either end of its way (comparison
-                # principle): P0 = P(0) cools fastest where g P0 <= g Pinf.
-                if T0 <= L:
-                    s = 0.0
-                else:
-                    P0 = Pinf + dP
-                    forcing0 = gq * P0 + fq
-                    forcing_inf = gq * Pinf + fq
-                    s_fast = frozen_cross_inv(T0, kq, ikq, min(forcing0, forcing_inf), L, -1.0)
-                    if s_best < INF and (not guess > -INF or guess >= s_best):
-                        # A switching is due before the crossing is likely to come: the fast
-                        # frozen flow's crossing bounds it from below; beyond the tie tolerance it
-                        # need not be found.
-                        lb = s_fast - (LB_ABS + LB_REL * s_fast)
-                        if lb > s_best + max(TIE_ATOL, TIE_RTOL * s_best):
-                            sx[q] = lb
-                            continue
-                    if s_fast == INF:
-                        s = INF  # even the fastest frozen flow never gets there
-                    else:
-                        s = halley_lazy(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, s_fast,
-                                        max(forcing0, forcing_inf), guess, ikq, irq, fq_far)
-                if opening and s < INF and A > 0.0 and d > 0.0:
-                    mem_s[q, n_open - 1] = s
-                    mem_A[q, n_open - 1] = A
-                    mem_d[q, n_open - 1] = d
-                    mem_iA[q, n_open - 1] = 1.0 / A
-                    mem_id[q, n_open - 1] = 1.0 / d
-                tx[q] = t_now + (tc + s)
-                sx[q] = s
-                if s < s_best:
-                    s_best = s
-
-            step = s_best
-            switching = True
-            if t_now + step > t_stop:
-                step = t_stop - t_now
-                switching = False
-            if sample_dt > 0.0:
-                # Stop short of the step if the samples it spans do not fit.
-                step, cut = step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x,
-                                                    sm_count)
-                if cut:
-                    switching = False
-            tol = max(TIE_ATOL, TIE_RTOL * s_best)
-            if switching and step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
-                counts[r, CNT_STATUS] = ZENO
-                break
-
-            if sample_dt > 0.0 and t0 + counts[r, CNT_KSAMPLE] * sample_dt <= t_now + step:
-                record_samples(r, t_now, step, (not switching) and t_now + step >= t_end, tc,
-                               Pinf, dP, alpha, times, cs, work, flags, Vr, counts, sm_x, sm_v,
-                               sm_count)
-
-            # States at t_now + step: open valves always (their flow depends on P); closed ones
-            # where recorded or switching. A valve switching at its own exact crossing is at its
-            # level by construction, whether the event is recorded, folded or only counted: one
-            # trajectory for all three, and the fold of a sweep chunk spends no flow evaluation on
-            # the switching valve (it did: 15 % of a chunk's kernel, now 4 %). An open valve's
-            # flow gives P at the step too (the same closed form, Pinf + dP (1 + expm1(-alpha
-            # s)), to an ulp): one exp less.
-            P_step = 0.0
-            have_P = False
-            for q in range(N):
-                exact = switching and sx[q] == step and step > 0.0
-                if Vr[q]:
-                    if exact:
-                        xs[q] = Lv[q]
-                    else:
-                        xs[q], P_step = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
-                                                  cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
-                                                  inv_r[q], far[q] != 0, step)
-                        have_P = True
-                    Tref[q] = xs[q]
-                elif (record_states and record_events) or (switching and sx[q] - s_best <= tol):
-                    if exact:
-                        xs[q] = Lv[q]
-                    else:
-                        xs[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
-                                                ((t_now - tref[q]) + (tc - cref[q])) + step)
-            if step > 0.0:
-                Pn = P_step if have_P else Pinf + dP * math.exp(-alpha * step)
-            if not switching:
-                t_new = t_stop if step == t_stop - t_now else t_now + step
-                tc += step - (t_new - t_now)  # exact: t_new and t_now are close
-                t_now = t_new
-                if counts[r, CNT_STATUS] == BUFFER_FULL:
-                    break
+            if not Vr[q]:
                 continue
-            if step == 0.0:
-                zero_steps += 1
-            else:
-                zero_steps = 0
-            t_new = t_now + step
-            bb = t_new - t_now
-            tc += (t_now - (t_new - bb)) + (step - bb)  # TwoSum: the rounding error of t_new
-            t_now = t_new
-
-            # The switchings at this instant, in case order, one draw each.
-            for q in range(N):
-                if sx[q] - s_best > tol:
-                    continue
-                v = 1 - Vr[q]
-                Vr[q] = v
-                msum += cs[q, CASE_M] if v else -cs[q, CASE_M]
-                n_open += 1 if v else -1
-                counts[r, CNT_J] += 1
-                e = cs[q, CASE_EPS]
-                U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, e, rs)
-                lev[q] = U
-                Tref[q] = xs[q]
-                if v:
-                    Lv[q] = cs[q, CASE_TL] - U if e > 0.0 else cs[q, CASE_TL]
-                    tx[q] = -INF
-                    fresh[q] = 1
+            kq = cs[q, CASE_K]
+            gq = cs[q, CASE_G]
+            fq = cs[q, CASE_F]
+            ikq = inv_k[q]
+            irq = inv_r[q]
+            fq_far = far[q] != 0
+            T0 = Tref[q]
+            L = Lv[q]
+            opening = fresh[q] != 0
+            fresh[q] = 0
+            A = 0.0
+            d = 0.0
+            if tx[q] == -INF:
+                # The transient-free flow Tinf + A exp(-k s) crosses L at log(A / d) / k.
+                Tinf = (gq * Pinf + fq) * ikq
+                A = T0 - Tinf + gq * dP * irq
+                d = L - Tinf
+                ms = mem_s[q, n_open - 1]
+                if ms > -INF:
+                    xa = (A - mem_A[q, n_open - 1]) * mem_iA[q, n_open - 1]
+                    xd = (d - mem_d[q, n_open - 1]) * mem_id[q, n_open - 1]
+                    if abs(xa) < 0.015625 and abs(xd) < 0.015625:
+                        guess = ms + ((xa - xd) - 0.5 * (xa * xa - xd * xd)
+                                      + (xa * xa * xa - xd * xd * xd) * (1.0 / 3.0)) * ikq
+                    else:
+                        guess = ms + math.log((A * mem_iA[q, n_open - 1])
+                                              * (mem_d[q, n_open - 1] / d)) * ikq
+                elif A > d > 0.0:
+                    guess = math.log(A / d) * ikq
                 else:
-                    Lv[q] = cs[q, CASE_TU] + U if e > 0.0 else cs[q, CASE_TU]
-                    tref[q] = t_now
-                    cref[q] = tc
-                    scr[q] = closed_cross_up_inv(xs[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
-                if record_events:
-                    record_event(r, t_now, counts[r, CNT_J], q, v, 0, xs, Pn, record_states,
-                                 ev_real, ev_int, ev_count)
-                elif fold_events:
-                    fold_event(r, t_now, q, v, Pn if record_states else t_now, fold)
-            if msum < 0.0:  # rounding of the running sum when all valves close
-                msum = 0.0
-
-        # Write the lazily held closed states back at t_now.
-        for q in range(N):
-            if Vr[q]:
-                Tr[q] = Tref[q]
+                    guess = -INF
             else:
-                Tr[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
-                                        (t_now - tref[q]) + (tc - cref[q]))
-        xr[N] = Pn
-        clock_state[r, CLK_T] = t_now
-        if t_now >= t_end:
-            counts[r, CNT_STATUS] = FINISHED
+                # The crossing found in the previous mode is an excellent first guess.
+                guess = tx[q] - (t_now + tc)
+            # The open flow's crossing (flows.open_cross_guess, direction -1: cooling to L),
+            # bracketed by the flows with P frozen at either end of its way (comparison
+            # principle): P0 = P(0) cools fastest where g P0 <= g Pinf.
+            if T0 <= L:
+                s = 0.0
+            else:
+                P0 = Pinf + dP
+                forcing0 = gq * P0 + fq
+                forcing_inf = gq * Pinf + fq
+                s_fast = frozen_cross_inv(T0, kq, ikq, min(forcing0, forcing_inf), L, -1.0)
+                if s_best < INF and (not guess > -INF or guess >= s_best):
+                    # A switching is due before the crossing is likely to come: the fast
+                    # frozen flow's crossing bounds it from below; beyond the tie tolerance it
+                    # need not be found.
+                    lb = s_fast - (LB_ABS + LB_REL * s_fast)
+                    if lb > s_best + max(TIE_ATOL, TIE_RTOL * s_best):
+                        sx[q] = lb
+                        continue
+                if s_fast == INF:
+                    s = INF  # even the fastest frozen flow never gets there
+                else:
+                    s = halley_lazy(T0, kq, gq, fq, Pinf, dP, alpha, L, -1.0, s_fast,
+                                    max(forcing0, forcing_inf), guess, ikq, irq, fq_far)
+            if opening and s < INF and A > 0.0 and d > 0.0:
+                mem_s[q, n_open - 1] = s
+                mem_A[q, n_open - 1] = A
+                mem_d[q, n_open - 1] = d
+                mem_iA[q, n_open - 1] = 1.0 / A
+                mem_id[q, n_open - 1] = 1.0 / d
+            tx[q] = t_now + (tc + s)
+            sx[q] = s
+            if s < s_best:
+                s_best = s
+
+        step = s_best
+        switching = True
+        if t_now + step > t_stop:
+            step = t_stop - t_now
+            switching = False
+        if sample_dt > 0.0:
+            # Stop short of the step if the samples it spans do not fit.
+            step, cut = step_within_sample_room(r, t_now, step, t0, sample_dt, counts, sm_x,
+                                                sm_count)
+            if cut:
+                switching = False
+        tol = max(TIE_ATOL, TIE_RTOL * s_best)
+        if switching and step == 0.0 and zero_steps + 1 > MAX_ZERO_STEPS_PER_CASE * N + 4:
+            counts[r, CNT_STATUS] = ZENO
+            break
+
+        if sample_dt > 0.0 and t0 + counts[r, CNT_KSAMPLE] * sample_dt <= t_now + step:
+            record_samples(r, t_now, step, (not switching) and t_now + step >= t_end, tc,
+                           Pinf, dP, alpha, times, cs, work, flags, Vr, counts, sm_x, sm_v,
+                           sm_count)
+
+        # States at t_now + step: open valves always (their flow depends on P); closed ones
+        # where recorded or switching. A valve switching at its own exact crossing is at its
+        # level by construction, whether the event is recorded, folded or only counted: one
+        # trajectory for all three, and the fold of a sweep chunk spends no flow evaluation on
+        # the switching valve (it did: 15 % of a chunk's kernel, now 4 %). An open valve's flow gives P at the step too (the same closed
+        # form, Pinf + dP (1 + expm1(-alpha s)), to an ulp): one exp less.
+        P_step = 0.0
+        have_P = False
+        for q in range(N):
+            exact = switching and sx[q] == step and step > 0.0
+            if Vr[q]:
+                if exact:
+                    xs[q] = Lv[q]
+                else:
+                    xs[q], P_step = open_eval(Tref[q], cs[q, CASE_K], cs[q, CASE_G],
+                                              cs[q, CASE_F], Pinf, dP, alpha, inv_k[q],
+                                              inv_r[q], far[q] != 0, step)
+                    have_P = True
+                Tref[q] = xs[q]
+            elif (record_states and record_events) or (switching and sx[q] - s_best <= tol):
+                if exact:
+                    xs[q] = Lv[q]
+                else:
+                    xs[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                            ((t_now - tref[q]) + (tc - cref[q])) + step)
+        if step > 0.0:
+            Pn = P_step if have_P else Pinf + dP * math.exp(-alpha * step)
+        if not switching:
+            t_new = t_stop if step == t_stop - t_now else t_now + step
+            tc += step - (t_new - t_now)  # exact: t_new and t_now are close
+            t_now = t_new
+            if counts[r, CNT_STATUS] == BUFFER_FULL:
+                break
+            continue
+        if step == 0.0:
+            zero_steps += 1
+        else:
+            zero_steps = 0
+        t_new = t_now + step
+        bb = t_new - t_now
+        tc += (t_now - (t_new - bb)) + (step - bb)  # TwoSum: the rounding error of t_new
+        t_now = t_new
+
+        # The switchings at this instant, in case order, one draw each.
+        for q in range(N):
+            if sx[q] - s_best > tol:
+                continue
+            v = 1 - Vr[q]
+            Vr[q] = v
+            msum += cs[q, CASE_M] if v else -cs[q, CASE_M]
+            n_open += 1 if v else -1
+            counts[r, CNT_J] += 1
+            e = cs[q, CASE_EPS]
+            U = _new_level(CLOCK_DISTANCE, METHOD_EXACT, e, rs)
+            lev[q] = U
+            Tref[q] = xs[q]
+            if v:
+                Lv[q] = cs[q, CASE_TL] - U if e > 0.0 else cs[q, CASE_TL]
+                tx[q] = -INF
+                fresh[q] = 1
+            else:
+                Lv[q] = cs[q, CASE_TU] + U if e > 0.0 else cs[q, CASE_TU]
+                tref[q] = t_now
+                cref[q] = tc
+                scr[q] = closed_cross_up_inv(xs[q], cs[q, CASE_A], inv_a[q], tsat[q], Lv[q])
+            if record_events:
+                record_event(r, t_now, counts[r, CNT_J], q, v, 0, xs, Pn, record_states,
+                             ev_real, ev_int, ev_count)
+            elif fold_events:
+                fold_event(r, t_now, q, v, Pn if record_states else t_now, fold)
+        if msum < 0.0:  # rounding of the running sum when all valves close
+            msum = 0.0
+
+    # Write the lazily held closed states back at t_now.
+    for q in range(N):
+        if Vr[q]:
+            Tr[q] = Tref[q]
+        else:
+            Tr[q] = closed_temp_inv(Tref[q], cs[q, CASE_A], tsat[q],
+                                    (t_now - tref[q]) + (tc - cref[q]))
+    xr[N] = Pn
+    clock_state[r, CLK_T] = t_now
+    if t_now >= t_end:
+        counts[r, CNT_STATUS] = FINISHED
 
 
 def run_ensemble_small(t_stop, times, options, cs, stages, control, x, valve, clock_state,
                        counts, noise, rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold,
                        threads=None):
-    """Advance every running trajectory to t_stop (s) with :func:`run_rows_small`, on
+    """Advance every running trajectory to t_stop (s) with :func:`run_one_small`, on
     ``threads`` threads (default numba's setting; :mod:`refsync.kernels.threads`)."""
     status = counts[:, CNT_STATUS]
     rows = np.nonzero((status != FINISHED) & (status != ZENO))[0]
@@ -691,18 +682,11 @@ def run_ensemble_small(t_stop, times, options, cs, stages, control, x, valve, cl
     args = (t_stop, times, options, cs, stages, control, x, valve, clock_state, counts, noise,
             rng, ev_real, ev_int, ev_count, sm_x, sm_v, sm_count, fold)
     N = valve.shape[1]
-    every = np.arange(x.shape[0], dtype=np.int64)  # row r of the arrays is trajectory r
-
-    def one(r):
-        run_rows_small(every, r, r + 1, *args, *small_work(N))
-
-    def block(rows_, lo, hi):
-        run_rows_small(rows_, lo, hi, *args, *small_work(N))
-    for_each_trajectory(one, rows, threads, run_block=block)
+    for_each_trajectory(lambda r: run_one_small(r, *args, *small_work(N)), rows, threads)
 
 
 def small_work(n_cases: int):
-    """The work space of one :func:`run_rows_small` call (numpy, not compiled): ``work``
+    """The work space of one :func:`run_one_small` call (numpy, not compiled): ``work``
     float64 [W_ROWS, N], ``memory`` float64 [5, N, N], ``flags`` int8 [2, N]."""
     return (np.empty((W_ROWS, n_cases)), np.empty((5, n_cases, n_cases)),
             np.empty((2, n_cases), dtype=np.int8))

@@ -3,7 +3,7 @@ a few display cases (N = 2 in the paper) with switching noise integrated against
 length, by a scan over the cases at every switching event and **thinning** of the hazard
 (issue 12).
 
-It runs the hybrid system, noise and event rules of :func:`refsync.kernels.small.run_rows_small`
+It runs the hybrid system, noise and event rules of :func:`refsync.kernels.small.run_one_small`
 (ties, Zeno detection, samples, streaming summaries, resumption across calls: see there) for
 the exact method with the time or arclength clock and eps > 0 for at least one case (a case
 with eps = 0 switches on its threshold, as there), on plants without a compressor rack and
@@ -348,7 +348,7 @@ def run_one_small_clock(r, t_stop, times, options, cs, stages, control, x, valve
     """Advance trajectory r to t_stop under the time or arclength clock (arrays:
     :mod:`refsync.kernels.layout`; ``control`` is not read: no rack, no remedy). ``fold``: the
     streaming summaries' accumulators, into which each event is folded instead of recorded
-    when ``options[OPT_FOLD]`` is set (as in :func:`refsync.kernels.small.run_rows_small`)."""
+    when ``options[OPT_FOLD]`` is set (as in :func:`refsync.kernels.small.run_one_small`)."""
     t0 = times[RUN_T0]
     t_end = times[RUN_T_END]
     sample_dt = times[RUN_SAMPLE_DT]

@@ -79,45 +79,17 @@ def _spread(rows: list, threads: int) -> list:
     return [rows[i * part + j] for j in range(part) for i in range(threads) if i * part + j < n]
 
 
-# Where one thread runs the trajectories and the kernel takes blocks of rows: a block is
-# sized to take about this long (s), from the time per trajectory so far. Long enough that
-# the GIL is taken back a few times a chunk instead of at every trajectory, short enough that
-# a Ctrl-C (which Python handles between two calls) is answered quickly.
-BLOCK_S = 0.05
-
-
-def for_each_trajectory(run_one, rows, threads: int | None = None, run_block=None) -> None:
+def for_each_trajectory(run_one, rows, threads: int | None = None) -> None:
     """Call ``run_one(r)`` for every trajectory index r in ``rows`` (ints), on ``threads``
     threads (default :func:`kernel_threads`). ``run_one`` should spend its time in a
     ``nogil`` kernel; it must touch only trajectory r's rows. An exception in any call is
-    raised here, after the other threads have stopped taking trajectories.
-
-    ``run_block(rows, lo, hi)``, where given, runs trajectories ``rows[lo:hi]`` (an int64
-    array) in one call; on one thread the rows then go in blocks of about :data:`BLOCK_S`
-    seconds (the first a single trajectory, to time one). Why: between two calls the thread
-    takes Python's GIL back, and where another thread runs Python (a sweep's writes) it
-    waited for it at every trajectory: 7 % of a sweep's kernel seconds went by with the
-    kernel threads neither running nor done (``benchmarks/sweep_overheads.py --gil``)."""
+    raised here, after the other threads have stopped taking trajectories."""
     rows = [int(r) for r in rows]
     threads = kernel_threads() if threads is None else int(threads)
     threads = max(1, min(threads, len(rows)))
     if threads == 1:
-        if run_block is None:
-            for r in rows:
-                run_one(r)
-            return
-        import time
-
-        import numpy as np
-        block_rows = np.asarray(rows, dtype=np.int64)
-        lo, size = 0, 1
-        while lo < len(rows):
-            hi = min(len(rows), lo + size)
-            started = time.perf_counter()
-            run_block(block_rows, lo, hi)
-            per_row = (time.perf_counter() - started) / (hi - lo)
-            lo = hi
-            size = max(1, int(BLOCK_S / per_row)) if per_row > 0 else len(rows)
+        for r in rows:
+            run_one(r)
         return
     taken = iter(_spread(rows, threads))
     lock = threading.Lock()
