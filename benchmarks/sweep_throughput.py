@@ -13,7 +13,9 @@ Each repeat runs, for OLD then NEW (PYTHONPATH=SRC, alternated):
   default local execution), timed as a whole command (wall seconds, imports and the Dask
   cluster included) under ``/usr/bin/time -v`` (peak RSS of the largest process);
 
-and prints bench seconds / sweep wall seconds (the issue's target: >= 0.75), then where each
+and prints bench seconds / sweep wall seconds (the issue's target: >= 0.75; with its median
+over the repeats per checkout: the host's speed drifts within minutes, so one pair decides
+little) and the chunks' kernel seconds over the bench's (both threads), then where each
 sweep's wall seconds went, from its store (``log.jsonl`` times, each chunk's ``seconds``,
 ``kernel_seconds`` and ``started_at``): ``start`` from the command's start to the run's
 first log line (imports, store), ``cluster`` from there to the first chunk's start (a Dask cluster where one is
@@ -186,9 +188,10 @@ def main(argv=None):
         print(f"# sweep: refsync sweep --preset paper {' '.join(work)} --chunk {args.chunk} "
               f"--store DIR; bench: refsync bench --preset paper {' '.join(work)} "
               f"--threads {args.threads} --json")
-        print("| repeat | code | bench s | events | sweep wall s | bench / sweep | sweep peak RSS MB |")
-        print("|---|---|---|---|---|---|---|")
-        splits = []
+        print("| repeat | code | bench s | events | sweep wall s | bench / sweep | "
+              "sweep kernel / bench kernel | sweep peak RSS MB |")
+        print("|---|---|---|---|---|---|---|---|")
+        splits, ratios = [], {label: [] for label, _ in srcs}
         for k in range(args.repeat):
             for label, src in srcs:
                 out, _, _ = _run(src, ["bench", "--preset", "paper", *work, "--threads",
@@ -196,8 +199,18 @@ def main(argv=None):
                 b = json.loads(out)
                 wall, rss, split = _sweep(src, [*work, "--chunk", str(args.chunk)], tmp)
                 splits.append((k + 1, label, wall, split))
+                ratios[label].append(b["seconds"] / wall)
+                # the chunks' kernel seconds over both threads' bench seconds: the kernels'
+                # own slowdown in the sweep (the fold, Python beside them)
+                kernel = split["kernel"] / (args.threads * b["seconds"])
                 print(f"| {k + 1} | {label} | {b['seconds']:.2f} | {b['events']:,} | {wall:.2f} | "
-                      f"{b['seconds'] / wall:.2f} | {rss:.0f} |", flush=True)
+                      f"{b['seconds'] / wall:.3f} | {kernel:.3f} | {rss:.0f} |", flush=True)
+        import statistics
+        print("\n| code | bench / sweep, median | mean | min | max |")
+        print("|---|---|---|---|---|")
+        for label, r in ratios.items():
+            print(f"| {label} | {statistics.median(r):.3f} | {statistics.mean(r):.3f} | "
+                  f"{min(r):.3f} | {max(r):.3f} |")
         names = list(splits[0][3])
         print("\n| repeat | code | sweep wall s | " + " | ".join(f"{n} s" for n in names) + " |")
         print("|---|---|---|" + "---|" * len(names))

@@ -1,0 +1,275 @@
+"""What a sweep spends beside its kernels, one cost at a time (issue 12, item 1; eleventh
+session). Each section measures one change with and without it, alternated, in fresh
+processes where the cost is a process's first (paper preset, eps 0.15, distance clock):
+
+    python benchmarks/sweep_overheads.py [--repeat 3] [SECTION ...]
+
+``--seeds``
+    ``refsync.noise.streams.seed_states`` for a chunk of 100 trajectories against numpy's
+    SeedSequence built one child at a time (the same states, bit for bit), ms per chunk.
+``--faults``
+    One chunk's work (``run_chunk``: 100 trajectories over 1e6 s, one kernel thread) in a
+    process with glibc's default thresholds and in one after
+    ``refsync.process.keep_freed_memory``: minor page faults and Python ms per chunk (its
+    seconds less its kernel seconds), medians over 6 chunks after a warm-up.
+``--gc``
+    The cycle collector during ``refsync sweep --n 200 --t-end 1e4`` (a command's start
+    dominates it) with Python's thresholds and with ``refsync.process.collect_less``:
+    collections and their ms.
+``--t-quantile``
+    The first t interval of a fresh process that has imported numba (as a sweep's writing
+    thread has): with refsync's quantile file warm, and with ``REFSYNC_T_CACHE=0`` (scipy.special
+    imported), CPU ms.
+``--entrypoints``
+    numba's extension scan (``importlib.metadata.entry_points()``) against refsync's scan of
+    the ``entry_points.txt`` files (``kernels.cache_load.numba_extension_declared``), ms, in a
+    fresh process each.
+``--writer``
+    A whole sweep in this process (3000 trajectories over 1e6 s, chunks of 100, warm), with
+    its chunk files written and with the files left out (each result kept for the summary
+    only): wall s, the chunks' kernel seconds and their threads' CPU seconds over the kernel
+    calls; kernel minus CPU is time a kernel thread was neither running nor done (another
+    thread had its core, or it waited for the GIL between two trajectories).
+
+Without a section, all of them. The host's speed drifts by up to 1.5x within minutes: read
+each pair, not one number against another measured apart.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def _python(code: str, env=None) -> dict:
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=dict(os.environ, **(env or {})), cwd=tempfile.gettempdir())
+    if p.returncode != 0:
+        sys.exit(p.stderr[-2000:])
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def seeds(repeat: int) -> None:
+    import numpy as np
+
+    from refsync.noise.streams import seed_states
+
+    def numpys(seed, n, offset):
+        out = np.empty((n, 4), dtype=np.uint64)
+        for i in range(n):
+            out[i] = np.random.SeedSequence(seed, spawn_key=(offset + i,)).generate_state(
+                4, dtype=np.uint64)
+        return out
+    print("\n## seeds: 100 trajectories' stream states, ms per chunk (min of 20 calls)")
+    print("| round | refsync.noise.streams | numpy, a child at a time |")
+    print("|---|---|---|")
+    for k in range(repeat):
+        row = []
+        for fn in (seed_states, numpys):
+            best = float("inf")
+            for i in range(20):
+                t = time.perf_counter()
+                fn(1, 100, 100 * i)
+                best = min(best, time.perf_counter() - t)
+            row.append(best * 1e3)
+        print(f"| {k + 1} | {row[0]:.3f} | {row[1]:.3f} |", flush=True)
+
+
+FAULTS = """
+import json, resource, statistics, sys
+if sys.argv[1] == "kept":
+    from refsync.process import keep_freed_memory
+    assert keep_freed_memory()
+import refsync
+from refsync.noise.thickening import NoiseSpec
+from refsync.sweeps.engine import run_chunk
+plant = refsync.preset("paper")
+def job(s, t_end=1e6):
+    return {"plant": plant, "noise": NoiseSpec(0.15), "t_end": t_end, "burn_in": 0.0,
+            "metric": "peak", "seed": 1, "start": s, "stop": s + 100, "threads": 1,
+            "name": "c", "task_id": 0, "coords": {}}
+run_chunk(job(0))
+faults, python = [], []
+for k in range(1, 7):
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    m = run_chunk(job(100 * k))["meta"]
+    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+    python.append(1e3 * (m["seconds"] - m["kernel_seconds"]))
+print(json.dumps({"faults": statistics.median(faults), "python": statistics.median(python)}))
+"""
+
+
+def faults(repeat: int) -> None:
+    print("\n## page faults: one chunk (100 trajectories, 1e6 s, one thread), medians of 6")
+    print("| round | allocator | minor faults a chunk | Python ms a chunk |")
+    print("|---|---|---|---|")
+    for k in range(repeat):
+        for mode in ("default", "kept"):
+            r = subprocess.run([sys.executable, "-c", FAULTS, mode], capture_output=True,
+                               text=True, cwd=tempfile.gettempdir(), check=True)
+            d = json.loads(r.stdout.strip().splitlines()[-1])
+            label = "glibc's thresholds" if mode == "default" else "keep_freed_memory"
+            print(f"| {k + 1} | {label} | {d['faults']:.0f} | {d['python']:.2f} |", flush=True)
+
+
+GC = """
+import gc, json, shutil, sys, tempfile, time
+import refsync.process as P
+if sys.argv[1] == "default":
+    P.collect_less = lambda: None
+acc = {"n": 0, "s": 0.0}
+started = {}
+def cb(phase, info):
+    if phase == "start":
+        started["t"] = time.perf_counter()
+    else:
+        acc["n"] += 1
+        acc["s"] += time.perf_counter() - started["t"]
+gc.callbacks.append(cb)
+store = tempfile.mkdtemp()
+shutil.rmtree(store)
+from refsync.cli.main import main
+try:
+    main(["sweep", "--preset", "paper", "--epsilon", "0.15", "--n", "200", "--t-end", "1e4",
+          "--chunk", "100", "--store", store])
+except SystemExit:
+    pass
+shutil.rmtree(store, ignore_errors=True)
+print(json.dumps(acc))
+"""
+
+
+def gc_start(repeat: int) -> None:
+    print("\n## cycle collector: refsync sweep --preset paper --epsilon 0.15 --n 200 "
+          "--t-end 1e4 --chunk 100")
+    print("| round | thresholds | collections | ms |")
+    print("|---|---|---|---|")
+    for k in range(repeat):
+        for mode in ("default", "collect_less"):
+            r = subprocess.run([sys.executable, "-c", GC, mode], capture_output=True,
+                               text=True, cwd=tempfile.gettempdir(), check=True)
+            d = json.loads(r.stdout.strip().splitlines()[-1])
+            label = "Python's (700, 10, 10)" if mode == "default" else "collect_less"
+            print(f"| {k + 1} | {label} | {d['n']} | {1e3 * d['s']:.1f} |", flush=True)
+
+
+TQ = """
+import json, time
+import numba  # as in a sweep: numba (and the scipy package) imported
+import numpy as np
+from refsync.analysis.prevalence import confidence_interval
+values = np.random.default_rng(1).random(100)
+c = time.process_time()
+confidence_interval(values)
+print(json.dumps({"ms": 1e3 * (time.process_time() - c)}))
+"""
+
+
+def t_quantile(repeat: int) -> None:
+    from refsync.analysis.t_quantile import t_quantile as tq
+    tq(99, 0.975)  # the file warm for df = 99
+    print("\n## the first t interval of a process (100 values), CPU ms")
+    print("| round | quantile file warm | REFSYNC_T_CACHE=0 (scipy.special imported) |")
+    print("|---|---|---|")
+    for k in range(repeat):
+        warm = _python(TQ)["ms"]
+        off = _python(TQ, {"REFSYNC_T_CACHE": "0"})["ms"]
+        print(f"| {k + 1} | {warm:.1f} | {off:.1f} |", flush=True)
+
+
+EP = """
+import json, sys, time
+import numba
+from refsync.kernels.cache_load import numba_extension_declared
+t = time.perf_counter()
+if sys.argv[1] == "numba":
+    from importlib import metadata
+    found = list(metadata.entry_points().select(group="numba_extensions", name="init"))
+else:
+    found = numba_extension_declared()
+print(json.dumps({"ms": 1e3 * (time.perf_counter() - t), "found": bool(found)}))
+"""
+
+
+def entrypoints(repeat: int) -> None:
+    print("\n## numba's extension scan, ms (fresh process each)")
+    print("| round | importlib.metadata.entry_points() | refsync's entry_points.txt scan |")
+    print("|---|---|---|")
+    for k in range(repeat):
+        row = []
+        for mode in ("numba", "refsync"):
+            r = subprocess.run([sys.executable, "-c", EP, mode], capture_output=True,
+                               text=True, cwd=tempfile.gettempdir(), check=True)
+            row.append(json.loads(r.stdout.strip().splitlines()[-1]))
+        print(f"| {k + 1} | {row[0]['ms']:.1f} (found: {row[0]['found']}) | "
+              f"{row[1]['ms']:.1f} (found: {row[1]['found']}) |", flush=True)
+
+
+def writer(repeat: int) -> None:
+    import refsync.kernels.small as KS
+    from refsync.process import tune
+    from refsync.sweeps import run_sweep
+    from refsync.sweeps import store as ST
+    tune()
+    acc = {"kernel": 0.0, "cpu": 0.0}
+    original = KS.for_each_trajectory
+
+    def timed(run_one, rows, threads=None):
+        w, c = time.perf_counter(), time.thread_time()
+        original(run_one, rows, threads)
+        acc["kernel"] += time.perf_counter() - w
+        acc["cpu"] += time.thread_time() - c
+    KS.for_each_trajectory = timed
+    write = ST.SweepStore.write_chunk
+
+    def kept_only(self, result):  # what the summary needs, no file
+        self._written[result["name"]] = ST.decoded_chunk(result)
+    grid = dict(plants=["paper"], epsilon=[0.15], n=3000, t_end=1e6, chunk=100)
+    tmp = tempfile.mkdtemp()
+    run_sweep(store=os.path.join(tmp, "warm"), **(grid | {"n": 200, "t_end": 1e4}))
+    print("\n## the writing thread: a sweep in this process (3000 trajectories, 1e6 s, "
+          "chunks of 100, warm)")
+    print("| round | chunk files | sweep wall s | kernel s | kernel threads' CPU s | "
+          "kernel - CPU s |")
+    print("|---|---|---|---|---|---|")
+    try:
+        for k in range(repeat):
+            for files in (True, False):
+                ST.SweepStore.write_chunk = write if files else kept_only
+                acc.update(kernel=0.0, cpu=0.0)
+                store = os.path.join(tmp, "s")
+                shutil.rmtree(store, ignore_errors=True)
+                t = time.perf_counter()
+                run_sweep(store=store, **grid)
+                wall = time.perf_counter() - t
+                print(f"| {k + 1} | {'written' if files else 'not written'} | {wall:.2f} | "
+                      f"{acc['kernel']:.2f} | {acc['cpu']:.2f} | "
+                      f"{acc['kernel'] - acc['cpu']:.2f} |", flush=True)
+    finally:
+        ST.SweepStore.write_chunk = write
+        KS.for_each_trajectory = original
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+SECTIONS = {"seeds": seeds, "faults": faults, "gc": gc_start, "t-quantile": t_quantile,
+            "entrypoints": entrypoints, "writer": writer}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    for name in SECTIONS:
+        ap.add_argument(f"--{name}", action="store_true")
+    args = ap.parse_args(argv)
+    chosen = [n for n in SECTIONS if getattr(args, n.replace("-", "_"))] or list(SECTIONS)
+    for name in chosen:
+        SECTIONS[name](args.repeat)
+
+
+if __name__ == "__main__":
+    main()
