@@ -182,9 +182,12 @@ def test_a_declared_extension_is_initialized_by_numba(tmp_path):
 
 
 def test_the_scan_finds_the_declaration(tmp_path, monkeypatch):
+    from importlib.machinery import PathFinder
     info = tmp_path / "x-1.dist-info"
     info.mkdir()
     monkeypatch.setattr(sys, "path", [str(tmp_path)])
+    # only the standard finder of distributions (other tests of a session may add theirs)
+    monkeypatch.setattr(sys, "meta_path", [PathFinder])
     assert cache_load.numba_extension_declared() is False
     (info / "entry_points.txt").write_text("[console_scripts]\nx = x:main\n")
     assert cache_load.numba_extension_declared() is False
@@ -192,4 +195,11 @@ def test_the_scan_finds_the_declaration(tmp_path, monkeypatch):
     assert cache_load.numba_extension_declared() is True
     (tmp_path / "lib.zip").write_bytes(b"PK")
     monkeypatch.setattr(sys, "path", [str(tmp_path / "lib.zip"), str(tmp_path)])
+    assert cache_load.numba_extension_declared() is None  # a zip file: cannot tell
+
+    class Finder:  # an import hook that finds distributions of its own: cannot tell
+        def find_distributions(self, context=None):
+            return iter(())
+    monkeypatch.setattr(sys, "path", [str(tmp_path)])
+    monkeypatch.setattr(sys, "meta_path", [Finder(), PathFinder])
     assert cache_load.numba_extension_declared() is None

@@ -54,7 +54,8 @@ def test_collect_less_raises_the_thresholds():
     from refsync.process import GC_THRESHOLD, collect_less
     before = gc.get_threshold()
     try:
+        gc.set_threshold(700, 10, 10)  # Python's defaults (a CLI test may have tuned already)
         collect_less()
-        assert gc.get_threshold() == GC_THRESHOLD and GC_THRESHOLD[0] > before[0]
+        assert gc.get_threshold() == GC_THRESHOLD and GC_THRESHOLD[0] > 700
     finally:
         gc.set_threshold(*before)

@@ -93,7 +93,14 @@ def numba_extension_declared() -> bool | None:
     unreadable folder on ``sys.path``)."""
     import sys
     from importlib.machinery import PathFinder
-    if any(hasattr(f, "find_distributions") and f is not PathFinder for f in sys.meta_path):
+
+    def same_as_path_finder(finder) -> bool:
+        # the importlib_metadata backport (which Dask's imports bring) adds its own finder,
+        # which reads the same folders on sys.path
+        return finder is PathFinder or (type(finder).__name__ == "MetadataPathFinder" and
+                                        type(finder).__module__.startswith("importlib_metadata"))
+    if any(hasattr(f, "find_distributions") and not same_as_path_finder(f)
+           for f in sys.meta_path):
         return None
     for entry in sys.path:
         path = entry or os.getcwd()
