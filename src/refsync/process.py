@@ -35,7 +35,7 @@ from __future__ import annotations
 import sys
 
 MMAP_THRESHOLD = 32 << 20   # bytes: glibc's largest (4 MiB * sizeof(long))
-TRIM_THRESHOLD = 128 << 20  # bytes
+TRIM_THRESHOLD = 32 << 20   # bytes: a chunk frees a few MB at a time
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
 GC_THRESHOLD = (50_000, 20, 20)  # gc.set_threshold's (Python's default: 700, 10, 10)
 _done = False
