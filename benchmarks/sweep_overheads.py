@@ -7,6 +7,10 @@ processes where the cost is a process's first (paper preset, eps 0.15, distance 
 ``--seeds``
     ``refsync.noise.streams.seed_states`` for a chunk of 100 trajectories against numpy's
     SeedSequence built one child at a time (the same states, bit for bit), ms per chunk.
+``--one-offs``
+    What the first chunk thread of a sweep does before its first kernel, step by step in a
+    fresh process: ``import numba``, refsync's kernel modules, the references (the kernels'
+    cache loads, numba's runtime, the orbit), then two small chunks.
 ``--faults``
     One chunk's work (``run_chunk``: 100 trajectories over 1e6 s, one kernel thread) in a
     process with glibc's default thresholds and in one after
@@ -256,7 +260,48 @@ def writer(repeat: int) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-SECTIONS = {"seeds": seeds, "faults": faults, "gc": gc_start, "t-quantile": t_quantile,
+ONE_OFFS = """
+import json, time
+import refsync, numpy
+from refsync.process import tune
+tune()
+import refsync.sweeps.engine as E, refsync.analysis.prevalence as P
+from refsync.noise.thickening import NoiseSpec
+marks = [("start", time.perf_counter())]
+def mark(label):
+    marks.append((label, time.perf_counter()))
+import numba
+mark("import numba")
+import refsync.kernels
+mark("refsync.kernels")
+import refsync.simulation
+mark("refsync.simulation (the kernel modules)")
+import refsync.analysis.orbit, refsync.analysis.levels
+mark("orbit and levels modules")
+plant = refsync.preset("paper")
+P.reference_context(plant, "peak")
+mark("references (cache loads, NRT, the orbit)")
+job = {"plant": plant, "noise": NoiseSpec(0.15), "t_end": 1e2, "burn_in": 0.0, "metric": "peak",
+       "seed": 1, "start": 0, "stop": 100, "threads": 1, "name": "c", "task_id": 0,
+       "coords": {}}
+E.run_chunk(job)
+mark("a first chunk (100 trajectories over 100 s)")
+E.run_chunk(job)
+mark("a second one")
+print(json.dumps([(label, 1e3 * (t - marks[i][1])) for i, (label, t) in enumerate(marks[1:])]))
+"""
+
+
+def one_offs(repeat: int) -> None:
+    print("\n## a sweep chunk thread's one-offs, in a fresh process, ms (each step in turn)")
+    rows = [_python(ONE_OFFS) for _ in range(repeat)]
+    print("| step | " + " | ".join(f"round {k + 1}" for k in range(repeat)) + " |")
+    print("|---|" + "---|" * repeat)
+    for i, (label, _) in enumerate(rows[0]):
+        print(f"| {label} | " + " | ".join(f"{r[i][1]:.1f}" for r in rows) + " |")
+
+
+SECTIONS = {"seeds": seeds, "one-offs": one_offs, "faults": faults, "gc": gc_start, "t-quantile": t_quantile,
             "entrypoints": entrypoints, "writer": writer}
 
 
