@@ -50,8 +50,9 @@ import tempfile
 import time
 
 
-def _python(code: str, env=None) -> dict:
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+def _python(code: str, env=None, *args: str) -> dict:
+    """Run ``code`` in a fresh Python with ``args``; the JSON its last line prints."""
+    p = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
                        env=dict(os.environ, **(env or {})), cwd=tempfile.gettempdir())
     if p.returncode != 0:
         sys.exit(p.stderr[-2000:])
@@ -108,17 +109,15 @@ print(json.dumps({"faults": statistics.median(faults), "python": statistics.medi
 """
 
 
-def faults(repeat: int) -> None:
-    print("\n## page faults: one chunk (100 trajectories, 1e6 s, one thread), medians of 6")
-    print("| round | allocator | minor faults a chunk | Python ms a chunk |")
-    print("|---|---|---|---|")
+def _modes(repeat: int, title: str, columns: str, code: str, modes, row) -> None:
+    """A table of ``code`` run fresh with each (mode, label) of ``modes``, ``repeat`` rounds;
+    ``row(d)`` the cells of its JSON ``d``."""
+    print(title)
+    print(f"| round | {columns} |")
+    print("|---|" + "---|" * (columns.count("|") + 1))
     for k in range(repeat):
-        for mode in ("default", "kept"):
-            r = subprocess.run([sys.executable, "-c", FAULTS, mode], capture_output=True,
-                               text=True, cwd=tempfile.gettempdir(), check=True)
-            d = json.loads(r.stdout.strip().splitlines()[-1])
-            label = "glibc's thresholds" if mode == "default" else "keep_freed_memory"
-            print(f"| {k + 1} | {label} | {d['faults']:.0f} | {d['python']:.2f} |", flush=True)
+        for mode, label in modes:
+            print(f"| {k + 1} | {label} | {row(_python(code, None, mode))} |", flush=True)
 
 
 GC = """
@@ -146,20 +145,6 @@ except SystemExit:
 shutil.rmtree(store, ignore_errors=True)
 print(json.dumps(acc))
 """
-
-
-def gc_start(repeat: int) -> None:
-    print("\n## cycle collector: refsync sweep --preset paper --epsilon 0.15 --n 200 "
-          "--t-end 1e4 --chunk 100")
-    print("| round | thresholds | collections | ms |")
-    print("|---|---|---|---|")
-    for k in range(repeat):
-        for mode in ("default", "collect_less"):
-            r = subprocess.run([sys.executable, "-c", GC, mode], capture_output=True,
-                               text=True, cwd=tempfile.gettempdir(), check=True)
-            d = json.loads(r.stdout.strip().splitlines()[-1])
-            label = "Python's (700, 10, 10)" if mode == "default" else "collect_less"
-            print(f"| {k + 1} | {label} | {d['n']} | {1e3 * d['s']:.1f} |", flush=True)
 
 
 TQ = """
@@ -205,11 +190,7 @@ def entrypoints(repeat: int) -> None:
     print("| round | importlib.metadata.entry_points() | refsync's entry_points.txt scan |")
     print("|---|---|---|")
     for k in range(repeat):
-        row = []
-        for mode in ("numba", "refsync"):
-            r = subprocess.run([sys.executable, "-c", EP, mode], capture_output=True,
-                               text=True, cwd=tempfile.gettempdir(), check=True)
-            row.append(json.loads(r.stdout.strip().splitlines()[-1]))
+        row = [_python(EP, None, mode) for mode in ("numba", "refsync")]
         print(f"| {k + 1} | {row[0]['ms']:.1f} (found: {row[0]['found']}) | "
               f"{row[1]['ms']:.1f} (found: {row[1]['found']}) |", flush=True)
 
@@ -301,8 +282,27 @@ def one_offs(repeat: int) -> None:
         print(f"| {label} | " + " | ".join(f"{r[i][1]:.1f}" for r in rows) + " |")
 
 
-SECTIONS = {"seeds": seeds, "one-offs": one_offs, "faults": faults, "gc": gc_start, "t-quantile": t_quantile,
-            "entrypoints": entrypoints, "writer": writer}
+# The sections that run one script fresh per setting: (title, columns, script, settings, cells)
+FRESH = {
+    "faults": ("page faults: one chunk (100 trajectories, 1e6 s, one thread), medians of 6",
+               "allocator | minor faults a chunk | Python ms a chunk", FAULTS,
+               (("default", "glibc's thresholds"), ("kept", "keep_freed_memory")),
+               lambda d: f"{d['faults']:.0f} | {d['python']:.2f}"),
+    "gc": ("cycle collector: refsync sweep --preset paper --epsilon 0.15 --n 200 --t-end 1e4 "
+           "--chunk 100", "thresholds | collections | ms", GC,
+           (("default", "Python's (700, 10, 10)"), ("collect_less", "collect_less")),
+           lambda d: f"{d['n']} | {1e3 * d['s']:.1f}"),
+}
+
+
+def _fresh(name: str):
+    title, columns, code, modes, row = FRESH[name]
+    return lambda repeat: _modes(repeat, f"\n## {title}", columns, code, modes, row)
+
+
+SECTIONS = {"seeds": seeds, "one-offs": one_offs, "faults": _fresh("faults"),
+            "gc": _fresh("gc"), "t-quantile": t_quantile, "entrypoints": entrypoints,
+            "writer": writer}
 
 
 def main(argv=None):
