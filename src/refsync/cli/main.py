@@ -6,6 +6,7 @@ prints one line and exits 1; ``--debug`` (before the command name) shows the tra
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 
 import click
