@@ -89,8 +89,9 @@ def cpu_inner(record: bool) -> None:
             spent[0] += time.process_time() - c
         return call
 
-    for module, name in ((S.SK, "run_ensemble_small"), (S.Q, "run_ensemble_queue"),
-                         (S.K, "run_ensemble")):
+    from refsync.kernels import ensemble, queue, small  # (simulation imports queue lazily)
+    for module, name in ((small, "run_ensemble_small"), (queue, "run_ensemble_queue"),
+                         (ensemble, "run_ensemble")):
         setattr(module, name, timed(getattr(module, name)))
     run = S.simulate(plant, 1e6, init, n=100, seed=1, **kw)
     print(json.dumps({"events": int(run.n_jumps.sum()), "cpu_seconds": spent[0],
