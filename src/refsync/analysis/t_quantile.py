@@ -77,6 +77,11 @@ def _write(version: str, entries: dict) -> None:
             pass
 
 
+def _from_scipy(df: float, p: float) -> float:
+    from scipy.special import stdtrit
+    return float(stdtrit(df, p))
+
+
 def t_quantile(df: float, p: float) -> float:
     """The p quantile of Student's t with ``df`` degrees of freedom
     (``scipy.special.stdtrit(df, p)``), from this process's memory, the cache file, or scipy."""
@@ -87,9 +92,7 @@ def t_quantile(df: float, p: float) -> float:
         return value
     with _lock:
         if not _enabled():
-            from scipy.special import stdtrit
-            value = float(stdtrit(df, p))
-            _memory[key] = value
+            value = _memory[key] = _from_scipy(df, p)
             return value
         version = _scipy_version()
         if _file is None:
@@ -97,8 +100,7 @@ def t_quantile(df: float, p: float) -> float:
         text = _key(df, p)
         value = _file.get(text)
         if value is None:
-            from scipy.special import stdtrit
-            value = float(stdtrit(df, p))
+            value = _from_scipy(df, p)
             # the file may have gained entries from other processes since it was read
             entries = _read(version)
             entries = {} if len(entries) >= MAX_ENTRIES else entries
