@@ -203,3 +203,66 @@ def test_the_scan_finds_the_declaration(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "path", [str(tmp_path)])
     monkeypatch.setattr(sys, "meta_path", [Finder(), PathFinder])
     assert cache_load.numba_extension_declared() is None
+
+
+# -- numba's import without scipy, yaml and importlib.metadata -----------------------------
+LEAN_SCRIPT = '''
+import json, sys, types
+import refsync.kernels
+import numba
+absent = {name: name in sys.modules for name in ("scipy", "yaml", "importlib.metadata")}
+
+
+@numba.njit
+def twice(x):
+    return 2 * x
+
+
+import importlib.metadata, scipy, yaml  # the real modules, for everyone, from now on
+real = all(type(m) is types.ModuleType for m in (importlib.metadata, scipy, yaml))
+print(json.dumps({"imported": absent, "real": real, "twice": twice(21),
+                  "numpy": importlib.metadata.version("numpy") == __import__("numpy").__version__,
+                  "yaml": yaml.safe_load("a: 1"), "boundscheck": numba.config.BOUNDSCHECK}))
+'''
+
+
+def _lean_run(cwd, lean=True):
+    env = dict(os.environ)
+    env.pop(cache_load.LEAN_OPT_OUT, None)
+    env.pop("NUMBA_BOUNDSCHECK", None)
+    if not lean:
+        env[cache_load.LEAN_OPT_OUT] = "0"
+    p = subprocess.run([sys.executable, "-c", LEAN_SCRIPT], env=env, capture_output=True,
+                       text=True, cwd=cwd, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_numba_imports_without_scipy_yaml_and_metadata(tmp_path):
+    out = _lean_run(tmp_path)
+    assert out["imported"] == {"scipy": False, "yaml": False, "importlib.metadata": False}
+    assert out["real"] and out["twice"] == 42 and out["numpy"] and out["yaml"] == {"a": 1}
+    plain = _lean_run(tmp_path, lean=False)  # the opt-out: numba's import as it is
+    assert plain["imported"] == {"scipy": True, "yaml": True, "importlib.metadata": True}
+
+
+def test_a_numba_config_file_is_still_read(tmp_path):
+    # numba reads .numba_config.yaml from the working folder with yaml: the lazy module
+    # loads there
+    (tmp_path / ".numba_config.yaml").write_text("boundscheck: 1\n")
+    assert _lean_run(tmp_path)["boundscheck"] == 1
+    (tmp_path / ".numba_config.yaml").unlink()
+    assert not _lean_run(tmp_path)["boundscheck"]
+
+
+def test_the_lean_finder_is_for_its_thread_only():
+    import importlib.util
+    import threading
+    mine = cache_load._LeanNumbaFinder(threading.get_ident())
+    with pytest.raises(ModuleNotFoundError):
+        mine.find_spec("scipy")
+    spec = mine.find_spec("yaml")
+    assert isinstance(spec.loader, importlib.util.LazyLoader)
+    assert mine.find_spec("json") is None
+    other = cache_load._LeanNumbaFinder(threading.get_ident() + 1)
+    assert other.find_spec("scipy") is None and other.find_spec("yaml") is None

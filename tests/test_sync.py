@@ -236,3 +236,38 @@ def test_peak_levels_with_a_compressor_rack():
     pair = peak_levels(refsync.preset("physical").replace(compressor=rack))
     assert pair.single > max(pair.single_by_case) + 0.5  # not the fixed manifold's 0.84 bar
     assert any("above the threshold" in note for note in pair.notes)
+
+
+def test_dwell_concatenation_and_summary_on_two_threads_equal_one(monkeypatch):
+    from refsync.analysis import sync as S
+    rng = np.random.default_rng(7)
+    parts = [{"sync_s": rng.exponential(900.0, m), "desync_s": rng.exponential(400.0, m + 3),
+              "sync_peaks": rng.integers(1, 9, m), "desync_peaks": rng.integers(1, 9, m + 3),
+              "censored_sync_s": rng.exponential(900.0, 2),
+              "censored_desync_s": rng.exponential(400.0, 1)}
+             for m in (70_000, 0, 90_001, 55_555)]
+    both = S.DwellTimes.concatenate(parts, 11, 13, meta={"t_end": 1.0})
+    threads = []
+    real = S.both_ways
+
+    def spy(fn, a, b, size):
+        threads.append(size >= S.BOTH_WAYS_MIN)
+        return real(fn, a, b, size)
+    monkeypatch.setattr(S, "both_ways", spy)
+    two = both.summary()
+    monkeypatch.setattr(S, "BOTH_WAYS_MIN", 10**12)  # everything on one thread
+    one_dt = S.DwellTimes.concatenate(parts, 11, 13)
+    one = one_dt.summary()
+    assert threads == [True, False, False]  # the summary on two, then all on one
+    assert two == one  # bit for bit, key order included
+    assert list(two) == list(one)
+    for k in ("sync_s", "desync_s", "sync_peaks", "desync_peaks", "censored_sync_s",
+              "censored_desync_s"):
+        expect = np.concatenate([p[k] for p in parts])
+        assert np.array_equal(getattr(both, k), expect) and np.array_equal(getattr(one_dt, k),
+                                                                           expect)
+        assert getattr(both, k).dtype == (np.int64 if k.endswith("peaks") else np.float64)
+    assert two["sync_median_s"] == np.median(both.sync_s) or \
+        math.isclose(two["sync_median_s"], np.median(both.sync_s), rel_tol=1e-15)
+    assert two["n_sync_episodes"] == 215_556 and two["n_sync_peaks"] == 11
+    assert both.meta == {"t_end": 1.0}

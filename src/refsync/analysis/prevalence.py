@@ -440,12 +440,9 @@ def _no_dwell(t_end: float, burn_in: float) -> DwellTimes:
 def _merge_dwell(parts: list[DwellTimes]) -> DwellTimes:
     if len(parts) == 1:
         return parts[0]
-    cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
-    return DwellTimes(sync_s=cat("sync_s"), desync_s=cat("desync_s"), sync_peaks=cat("sync_peaks"),
-                      desync_peaks=cat("desync_peaks"), censored_sync_s=cat("censored_sync_s"),
-                      censored_desync_s=cat("censored_desync_s"),
-                      n_sync_peaks=sum(p.n_sync_peaks for p in parts),
-                      n_desync_peaks=sum(p.n_desync_peaks for p in parts), meta=parts[0].meta)
+    return DwellTimes.concatenate([vars(p) for p in parts],
+                                  sum(p.n_sync_peaks for p in parts),
+                                  sum(p.n_desync_peaks for p in parts), meta=parts[0].meta)
 
 
 def validate_epsilons(epsilons, plant: Plant, source: str = "argument epsilons") -> list[float]:

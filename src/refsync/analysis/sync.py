@@ -429,29 +429,70 @@ class DwellTimes:
     def summary(self) -> dict:
         """Summaries in seconds: mean, median, 90th percentile and max of each distribution,
         the number of complete dwell episodes, the censored ones and the peak counts."""
-        out = {}
-        for name, x, c in (("sync", self.sync_s, self.censored_sync_s),
-                           ("desync", self.desync_s, self.censored_desync_s)):
-            have = len(x) > 0
-            out[f"{name}_mean_s"] = float(np.mean(x)) if have else float("nan")
-            # The median and the 90th percentile from one partition of one copy (numpy's
-            # linear quantiles; the median is np.median's but for the last bit where the two
-            # middle values' mean rounds otherwise, about 1 in 60,000 even-length samples): a
-            # sweep's summary orders millions of dwell times, at its end, on one core
-            # (2 x 1.15 million at n = 3000: 37 against 46 to 67 ms).
-            if have:
-                med, p90 = np.quantile(np.array(x, dtype=float), [0.5, 0.9],
-                                       overwrite_input=True)
-                out[f"{name}_median_s"], out[f"{name}_p90_s"] = float(med), float(p90)
-            else:
-                out[f"{name}_median_s"] = out[f"{name}_p90_s"] = float("nan")
-            out[f"{name}_max_s"] = float(np.max(x)) if have else float("nan")
-            out[f"n_{name}_episodes"] = int(len(x))
-            out[f"n_{name}_censored"] = int(len(c))
-            out[f"{name}_censored_max_s"] = float(np.max(c)) if len(c) else float("nan")
-        out["n_sync_peaks"] = int(self.n_sync_peaks)
-        out["n_desync_peaks"] = int(self.n_desync_peaks)
-        return out
+        sync, desync = both_ways(
+            _distribution_summary, ("sync", self.sync_s, self.censored_sync_s),
+            ("desync", self.desync_s, self.censored_desync_s),
+            len(self.sync_s) + len(self.desync_s))
+        return {**sync, **desync, "n_sync_peaks": int(self.n_sync_peaks),
+                "n_desync_peaks": int(self.n_desync_peaks)}
+
+    @classmethod
+    def concatenate(cls, parts: list[dict], n_sync_peaks: int, n_desync_peaks: int,
+                    meta: dict | None = None) -> "DwellTimes":
+        """The dwell times of several parts (each a dict of the six arrays, by attribute
+        name), in the parts' order; the synchronized and desynchronized arrays on two threads
+        where they are large (:func:`both_ways`)."""
+        def group(names):
+            return {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in names}
+        size = sum(len(p["sync_s"]) + len(p["desync_s"]) for p in parts)
+        sync, desync = both_ways(group, (("sync_s", "sync_peaks", "censored_sync_s"),),
+                                 (("desync_s", "desync_peaks", "censored_desync_s"),), size)
+        # (copy=False: the concatenations are new arrays of these types already; a copy of
+        # the 3.5 million dwell times each of a 9000-trajectory sweep cost 0.17 s.)
+        arrays = {k: x.astype(np.int64 if k.endswith("_peaks") else float, copy=False)
+                  for k, x in {**sync, **desync}.items()}
+        return cls(**arrays, n_sync_peaks=int(n_sync_peaks),
+                   n_desync_peaks=int(n_desync_peaks), meta=dict(meta or {}))
+
+
+# Dwell samples (both distributions together) from which the two distributions' work runs
+# on two threads: numpy's concatenation and partition release the GIL, and the work of a
+# sweep's summary is mostly first touches of new memory (page faults) and the partition.
+# n = 3000 (2 x 1.15 million samples, 30 chunks): concatenation and quantiles 64 to 113 ms
+# on one thread, 40 to 55 ms on two (benchmarks/sweep_overheads.py --summary).
+BOTH_WAYS_MIN = 200_000
+
+
+def both_ways(fn, a: tuple, b: tuple, size: int):
+    """``(fn(*a), fn(*b))``: ``fn(*b)`` on a second thread where ``size`` (samples) is at
+    least :data:`BOTH_WAYS_MIN`, else both on this one."""
+    if size < BOTH_WAYS_MIN:
+        return fn(*a), fn(*b)
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(1, thread_name_prefix="refsync-both-ways") as pool:
+        other = pool.submit(fn, *b)
+        first = fn(*a)
+        return first, other.result()
+
+
+def _distribution_summary(name: str, x: np.ndarray, censored: np.ndarray) -> dict:
+    have = len(x) > 0
+    out = {f"{name}_mean_s": float(np.mean(x)) if have else float("nan")}
+    # The median and the 90th percentile from one partition of one copy (numpy's linear
+    # quantiles; the median is np.median's but for the last bit where the two middle values'
+    # mean rounds otherwise, about 1 in 60,000 even-length samples): a sweep's summary orders
+    # millions of dwell times, at its end (2 x 1.15 million at n = 3000: 37 against 46 to
+    # 67 ms).
+    if have:
+        med, p90 = np.quantile(np.array(x, dtype=float), [0.5, 0.9], overwrite_input=True)
+        out[f"{name}_median_s"], out[f"{name}_p90_s"] = float(med), float(p90)
+    else:
+        out[f"{name}_median_s"] = out[f"{name}_p90_s"] = float("nan")
+    out[f"{name}_max_s"] = float(np.max(x)) if have else float("nan")
+    out[f"n_{name}_episodes"] = int(len(x))
+    out[f"n_{name}_censored"] = int(len(censored))
+    out[f"{name}_censored_max_s"] = float(np.max(censored)) if len(censored) else float("nan")
+    return out
 
 
 def dwell_times(episodes: pd.DataFrame, levels, t_end: float, burn_in: float = 0.0) -> DwellTimes:

@@ -131,10 +131,16 @@ def _numba_cache_dir(folder=None) -> str:
     return _os.path.join(cache_root(), f"numba-{digest.hexdigest()[:16]}")
 
 
-if not _os.environ.get("NUMBA_CACHE_DIR"):
+# numba without the modules its import loads for nothing here (refsync.kernels.cache_load)
+from .cache_load import import_numba as _import_numba  # noqa: E402
+
+_SET_CACHE_DIR = not _os.environ.get("NUMBA_CACHE_DIR")
+if _SET_CACHE_DIR:
     # Through the environment (not numba.config alone): numba's compiler re-reads NUMBA_*
     # variables, and worker processes inherit them.
     _os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
+_import_numba()
+if _SET_CACHE_DIR:  # (where numba was imported before refsync)
     import numba.core.config as _numba_config
     _numba_config.reload_config()
 

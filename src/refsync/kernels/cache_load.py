@@ -23,6 +23,17 @@ metadata of every installed distribution: 47 ms with this project's 180. Where a
 ``entry_points.txt`` files on ``sys.path`` (5 ms) finds no distribution that declares one,
 numba's scan is marked done; where it finds one, or cannot tell, numba scans as before.
 
+And numba's own import (:func:`import_numba`): ``import numba`` imports scipy only to check
+its version, yaml only to read a ``.numba_config.yaml`` where the working folder has one, and
+importlib.metadata only for that extension scan: 45 to 55 ms of the 0.3 s it takes, in
+every refsync command before its first kernel. :func:`import_numba` imports numba with
+scipy absent (numba's check is for scipy >= 1.0; refsync's own requirement is higher) and
+with yaml and importlib.metadata loaded lazily (:class:`importlib.util.LazyLoader`: the module
+loads on its first attribute access, so a config file or a declared extension is still read,
+where there is one); only for the importing thread, and only during that import: afterwards
+``import yaml`` or ``import importlib.metadata`` anywhere loads the real modules as before.
+``REFSYNC_NUMBA_LEAN_IMPORT=0`` imports numba plainly.
+
 Guarded: installed only for the numba versions it was checked against
 (:data:`CHECKED_NUMBA`) and where the names it relies on exist; ``REFSYNC_NUMBA_REFRESH=1``
 in the environment leaves numba as it is (both changes). ``tests/test_cache_load.py`` checks a
@@ -31,7 +42,12 @@ refsync run gives the same events either way, and that a declared extension is i
 """
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
 import os
+import sys
+import threading
+import types
 
 # (lowest, first excluded) numba versions whose Cache.load_overload is
 # "target_context.refresh(); guarded self._load_overload(...)" (checked: 0.59 to 0.68)
@@ -39,6 +55,87 @@ CHECKED_NUMBA = ((0, 59), (0, 69))
 OPT_OUT = "REFSYNC_NUMBA_REFRESH"
 
 _installed = False
+
+LEAN_OPT_OUT = "REFSYNC_NUMBA_LEAN_IMPORT"
+# what numba's import imports for nothing here (see the module docstring)
+_ABSENT_DURING_IMPORT = ("scipy",)
+_LAZY_DURING_IMPORT = ("yaml", "importlib.metadata")
+
+
+class _LeanNumbaFinder:
+    """A meta path finder for the thread importing numba, during that import: scipy is not
+    found, yaml and importlib.metadata load lazily; any other thread or name passes through
+    (``find_spec`` returns None, and the import system asks the next finder)."""
+
+    def __init__(self, thread: int):
+        self.thread = thread
+        self.lazy: dict[str, types.ModuleType] = {}
+
+    def find_spec(self, fullname, path=None, target=None):
+        if threading.get_ident() != self.thread:
+            return None
+        if fullname in _ABSENT_DURING_IMPORT:
+            raise ModuleNotFoundError(f"No module named {fullname!r} (while numba imports)",
+                                      name=fullname)
+        if fullname not in _LAZY_DURING_IMPORT:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        if spec is None or not hasattr(spec.loader, "exec_module"):
+            return None
+        spec.loader = importlib.util.LazyLoader(spec.loader)
+        return spec
+
+
+def import_numba() -> None:
+    """Import numba without the scipy, yaml and importlib.metadata imports it does not need
+    here (see the module docstring); nothing where numba is imported already."""
+    if "numba" in sys.modules:
+        return
+    if os.environ.get(LEAN_OPT_OUT, "") == "0":
+        import numba  # noqa: F401
+        return
+    finder = _LeanNumbaFinder(threading.get_ident())
+    before = {name: sys.modules.get(name) for name in _LAZY_DURING_IMPORT}
+    sys.meta_path.insert(0, finder)
+    try:
+        import numba  # noqa: F401
+    finally:
+        sys.meta_path.remove(finder)
+        for name in _LAZY_DURING_IMPORT:
+            module = sys.modules.get(name)
+            if module is None or module is before[name] or type(module) is types.ModuleType:
+                continue  # not ours, or loaded already: the real module
+            # Loaded lazily and not used yet: numba's references to it become an import on
+            # first use, and the module object leaves sys.modules, so that everyone (numba
+            # included) gets the real module, through the import system's locks. (A lazy
+            # module left in sys.modules would be shared by all threads: in Python 3.11 two
+            # threads that first touch it together can see it half executed.)
+            _import_on_use(module, name)
+            del sys.modules[name]
+            parent, _, child = name.rpartition(".")
+            if parent and getattr(sys.modules.get(parent), child, None) is module:
+                delattr(sys.modules[parent], child)
+
+
+class _ImportOnUse:
+    """Stands for a module in numba's globals: the module is imported on first use."""
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr):
+        import importlib
+        return getattr(importlib.import_module(self._name), attr)
+
+
+def _import_on_use(module, name: str) -> None:
+    """Replace every numba module's global that is ``module`` by an :class:`_ImportOnUse`."""
+    for mod_name, mod in list(sys.modules.items()):
+        if mod_name == "numba" or mod_name.startswith(("numba.", "llvmlite")):
+            namespace = getattr(mod, "__dict__", None) or {}
+            for key, value in list(namespace.items()):
+                if value is module:
+                    namespace[key] = _ImportOnUse(name)
 
 
 def _version(text: str) -> tuple[int, int]:

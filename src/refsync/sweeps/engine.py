@@ -220,18 +220,9 @@ def combine_chunks(parts: list[dict], metric: str, ci: str = CI_METHOD) -> dict:
     from ..analysis.sync import METRIC_UPPER
     f, lo, hi = confidence_interval(values, ci, CONFIDENCE, METRIC_UPPER.get(metric, 1.0),
                                     parts[0]["seed"])
-    cat = {k: np.concatenate([np.asarray(p["arrays"][k]) for p in parts]) for k in DWELL_ARRAYS}
     n_sync = sum(int(p["meta"]["n_sync_peaks"]) for p in parts)
     n_desync = sum(int(p["meta"]["n_desync_peaks"]) for p in parts)
-    # (copy=False: the concatenations are new arrays of these types already; a copy of the
-    # 3.5 million dwell times each of a 9000-trajectory sweep cost 0.17 s of its summary.)
-    as_s = lambda k: cat[k].astype(float, copy=False)  # noqa: E731
-    as_n = lambda k: cat[k].astype(np.int64, copy=False)  # noqa: E731
-    dwell = DwellTimes(sync_s=as_s("sync_s"), desync_s=as_s("desync_s"),
-                       sync_peaks=as_n("sync_peaks"), desync_peaks=as_n("desync_peaks"),
-                       censored_sync_s=as_s("censored_sync_s"),
-                       censored_desync_s=as_s("censored_desync_s"),
-                       n_sync_peaks=n_sync, n_desync_peaks=n_desync)
+    dwell = DwellTimes.concatenate([p["arrays"] for p in parts], n_sync, n_desync)
     return {"f": f, "ci_low": lo, "ci_high": hi, "values": values,
             "n_valid": int(np.isfinite(values).sum()), "n_peaks": n_sync + n_desync,
             "dwell": dwell.summary(), "dwell_times": dwell,
