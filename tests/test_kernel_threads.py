@@ -89,3 +89,39 @@ def test_threads_take_rows_far_apart(n, threads):
     for j in range(max(0, n - (threads - 1) * part)):
         assert order[j * threads:(j + 1) * threads] == [100 + j + i * part
                                                       for i in range(threads)]
+
+
+THREADS_SCRIPT = '''
+import json, sys
+import numba
+import refsync
+from numba.np.ufunc import parallel
+from refsync.analysis.prevalence import estimate_prevalence
+from refsync.kernels.threads import kernel_threads
+from refsync.simulation import set_threads
+res = estimate_prevalence(refsync.preset("paper"), 0.15, n=4, t_end=2e4)
+out = {"launched": parallel._is_initialized, "mp": "multiprocessing" in sys.modules,
+       "default": kernel_threads(), "config": numba.config.NUMBA_NUM_THREADS, "f": res.f}
+set_threads(1)
+out.update(launched_after=parallel._is_initialized, after=kernel_threads(),
+           numba_after=numba.get_num_threads())
+print(json.dumps(out))
+'''
+
+
+def test_kernel_threads_without_numbas_threading_layer():
+    # numba's number of threads without launching its threading layer until it is set, and
+    # numba's own answer once set (the same run of a prevalence either way)
+    import json
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+    p = subprocess.run([sys.executable, "-c", THREADS_SCRIPT], capture_output=True, text=True,
+                       env=env, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert not out["launched"] and not out["mp"]
+    assert out["default"] == out["config"] >= 1
+    assert out["launched_after"] and out["after"] == out["numba_after"] == 1
+    assert 0.0 <= out["f"] <= 1.0

@@ -130,7 +130,8 @@ def set_threads(threads: int | None, source: str = "argument threads") -> int:
     before). Returns the number in use."""
     import numba
     if threads is None:
-        return numba.get_num_threads()
+        from .kernels.threads import kernel_threads
+        return kernel_threads()
     threads = v.as_int(threads, source, 1, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     return threads

@@ -28,9 +28,21 @@ POOL_PREFIX = "refsync-kernel"  # the kept threads' names
 
 
 def kernel_threads() -> int:
-    """The number of threads the kernels use (numba's setting for the calling thread)."""
+    """The number of threads the kernels use (numba's setting for the calling thread).
+
+    Until something sets it, without asking numba: ``numba.get_num_threads()`` first launches
+    numba's threading layer (OpenMP here: its library, its worker threads, multiprocessing
+    and 8 more modules imported), 17 to 20 ms of every command's start, for the ``prange``
+    loops that refsync's kernels do not use (:mod:`refsync.kernels.threads`). Numba's
+    number is ``NUMBA_NUM_THREADS`` until ``numba.set_num_threads`` is called, and that
+    call launches the layer (its documentation says as much)."""
     import numba
-    return numba.get_num_threads()
+    try:
+        from numba.np.ufunc import parallel
+        launched = parallel._is_initialized
+    except (ImportError, AttributeError):  # pragma: no cover - another numba layout
+        launched = True
+    return numba.get_num_threads() if launched else int(numba.config.NUMBA_NUM_THREADS)
 
 
 def _executor(workers: int) -> ThreadPoolExecutor:
