@@ -92,26 +92,35 @@ def test_threads_take_rows_far_apart(n, threads):
 
 
 THREADS_SCRIPT = '''
-import json, sys
+import json, sys, threading
 import numba
 import refsync
 from numba.np.ufunc import parallel
 from refsync.analysis.prevalence import estimate_prevalence
-from refsync.kernels.threads import kernel_threads
+from refsync.kernels.threads import kernel_threads, numba_threads_as_set
 from refsync.simulation import set_threads
-res = estimate_prevalence(refsync.preset("paper"), 0.15, n=4, t_end=2e4)
+plant = refsync.preset("paper")
+res = estimate_prevalence(plant, 0.15, n=4, t_end=2e4)
 out = {"launched": parallel._is_initialized, "mp": "multiprocessing" in sys.modules,
        "default": kernel_threads(), "config": numba.config.NUMBA_NUM_THREADS, "f": res.f}
-set_threads(1)
-out.update(launched_after=parallel._is_initialized, after=kernel_threads(),
-           numba_after=numba.get_num_threads())
+one = estimate_prevalence(plant, 0.15, n=4, t_end=2e4, threads=1)  # set, still not launched
+out.update(launched_set=parallel._is_initialized, set=kernel_threads(), f1=one.f)
+seen = []
+t = threading.Thread(target=lambda: seen.append(kernel_threads()))  # per thread, as numba
+t.start(); t.join()
+numba_threads_as_set()  # before a prange kernel: numba's own setting follows refsync's
+out.update(launched_after=parallel._is_initialized, numba_after=numba.get_num_threads(),
+           other_thread=seen[0])
+set_threads(2 if out["config"] >= 2 else 1)  # once launched, both change together
+out.update(both=[kernel_threads(), numba.get_num_threads()])
 print(json.dumps(out))
 '''
 
 
 def test_kernel_threads_without_numbas_threading_layer():
-    # numba's number of threads without launching its threading layer until it is set, and
-    # numba's own answer once set (the same run of a prevalence either way)
+    # refsync's number of kernel threads without launching numba's threading layer (a
+    # prevalence run, with and without threads given), numba's setting following it before a
+    # prange kernel, per calling thread as numba's; the same results either way
     import json
     import os
     import subprocess
@@ -121,7 +130,9 @@ def test_kernel_threads_without_numbas_threading_layer():
                        env=env, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    assert not out["launched"] and not out["mp"]
-    assert out["default"] == out["config"] >= 1
-    assert out["launched_after"] and out["after"] == out["numba_after"] == 1
-    assert 0.0 <= out["f"] <= 1.0
+    assert not out["launched"] and not out["mp"] and not out["launched_set"]
+    assert out["default"] == out["config"] == out["other_thread"] >= 1
+    assert out["set"] == 1 and out["f1"] == out["f"]
+    assert out["launched_after"] and out["numba_after"] == 1
+    expect = 2 if out["config"] >= 2 else 1
+    assert out["both"] == [expect, expect]

@@ -88,3 +88,20 @@ def test_an_unwritable_cache_folder_changes_nothing(fresh, monkeypatch):
     blocker.write_text("a file where the folder should be")
     assert TQ.t_quantile(9, 0.95) == stdtrit(9, 0.95)
     assert blocker.is_file()
+
+
+def test_scipy_version_without_scipy_or_metadata():
+    # from scipy's version.py, imported neither scipy nor importlib.metadata; the same string
+    # importlib.metadata gives
+    import json
+    import subprocess
+    import sys
+    code = ("import json, sys\nfrom refsync.analysis.t_quantile import _scipy_version\n"
+            "v = _scipy_version()\n"
+            "mods = [m in sys.modules for m in ('scipy', 'importlib.metadata')]\n"
+            "import importlib.metadata\n"
+            "print(json.dumps([v, importlib.metadata.version('scipy'), mods]))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    version, expect, mods = json.loads(p.stdout.strip().splitlines()[-1])
+    assert version == expect and mods == [False, False]

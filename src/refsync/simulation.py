@@ -129,11 +129,12 @@ def set_threads(threads: int | None, source: str = "argument threads") -> int:
     """Set the number of kernel threads; None keeps the current setting (all cores unless set
     before). Returns the number in use."""
     import numba
+
+    from .kernels.threads import kernel_threads, set_kernel_threads
     if threads is None:
-        from .kernels.threads import kernel_threads
         return kernel_threads()
     threads = v.as_int(threads, source, 1, numba.config.NUMBA_NUM_THREADS)
-    numba.set_num_threads(threads)
+    set_kernel_threads(threads)
     return threads
 
 

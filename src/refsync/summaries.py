@@ -191,6 +191,8 @@ class StreamingSummaries:
 
     def consume(self, ev_real, ev_int, ev_count) -> None:
         """Fold a kernel's event buffers (then :meth:`flush_runs`)."""
+        from .kernels.threads import numba_threads_as_set
+        numba_threads_as_set()  # reduce_events is a prange loop: numba's threads
         self.KS.reduce_events(ev_real, ev_int, ev_count, self.use_p, self.fold)
         self.flush_runs()
 

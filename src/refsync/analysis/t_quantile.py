@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import threading
 
@@ -31,12 +32,28 @@ _file: dict | None = None  # the file's entries for this scipy, as read once
 
 
 def _scipy_version() -> str:
-    """scipy's version, without importing scipy where it is not (75 ms)."""
+    """scipy's version, without importing scipy where it is not (75 ms) and without
+    importlib.metadata (10 ms, on the thread that writes a sweep's chunks): from the
+    ``version.py`` that scipy's build writes into the package (``version = "1.17.1"``),
+    found without importing the package; importlib.metadata where that file says nothing."""
     scipy = sys.modules.get("scipy")
-    if scipy is not None:  # numba imports it
+    if scipy is not None:
         return scipy.__version__
+    try:
+        import importlib.util
+        spec = importlib.util.find_spec("scipy")
+        folder = list(spec.submodule_search_locations or [])[0]
+        with open(os.path.join(folder, "version.py"), encoding="utf-8") as fh:
+            found = _VERSION_LINE.search(fh.read())
+        if found:
+            return found.group(1)
+    except (ImportError, AttributeError, IndexError, OSError, ValueError):
+        pass
     from importlib.metadata import version
     return version("scipy")
+
+
+_VERSION_LINE = re.compile(r"""^version\s*(?::\s*str\s*)?=\s*["']([^"']+)["']""", re.MULTILINE)
 
 
 def cache_path() -> str:

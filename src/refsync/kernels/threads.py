@@ -12,9 +12,9 @@ stream, buffers), so the results do not depend on the number of threads or on wh
 ran which trajectory. The threads take the trajectories in an order that keeps the rows
 they write at the same time far apart in memory (:func:`_spread`).
 
-The number of threads is numba's (``numba.set_num_threads``, as set by
-:func:`refsync.simulation.set_threads`; all cores by default), so ``--threads`` keeps its
-meaning.
+The number of threads is :func:`kernel_threads`: as set by
+:func:`refsync.simulation.set_threads` (``--threads``) in the calling thread, else numba's
+(``numba.set_num_threads``), all cores by default.
 """
 from __future__ import annotations
 
@@ -27,22 +27,52 @@ _pool_lock = threading.Lock()
 POOL_PREFIX = "refsync-kernel"  # the kept threads' names
 
 
-def kernel_threads() -> int:
-    """The number of threads the kernels use (numba's setting for the calling thread).
+_setting = threading.local()  # refsync's number of kernel threads, per calling thread
 
-    Until something sets it, without asking numba: ``numba.get_num_threads()`` first launches
-    numba's threading layer (OpenMP here: its library, its worker threads, multiprocessing
-    and 8 more modules imported), 17 to 20 ms of every command's start, for the ``prange``
-    loops that refsync's kernels do not use (:mod:`refsync.kernels.threads`). Numba's
-    number is ``NUMBA_NUM_THREADS`` until ``numba.set_num_threads`` is called, and that
-    call launches the layer (its documentation says as much)."""
+
+def kernel_threads() -> int:
+    """The number of threads the kernels use, for the calling thread: the last
+    :func:`set_kernel_threads` of this thread; else numba's setting (``numba.set_num_threads``)
+    where numba's threading layer runs, else ``NUMBA_NUM_THREADS`` (all cores by default).
+
+    Why refsync keeps its own number: ``numba.get_num_threads()`` and ``numba.set_num_threads``
+    first launch numba's threading layer (OpenMP here: its library, its worker threads,
+    multiprocessing and 8 more modules imported), 17 to 20 ms in every command's start and
+    in each sweep's first chunk, for the ``prange`` loops that refsync's kernels do not use
+    (only :func:`refsync.kernels.summaries.reduce_events` has one: :func:`numba_threads_as_set`
+    before it). Numba's number is ``NUMBA_NUM_THREADS`` until ``numba.set_num_threads`` is
+    called, and that call launches the layer (numba's documentation says as much)."""
+    n = getattr(_setting, "threads", None)
+    if n is not None:
+        return n
     import numba
+    return numba.get_num_threads() if _numba_launched() else int(numba.config.NUMBA_NUM_THREADS)
+
+
+def set_kernel_threads(n: int) -> None:
+    """Set this thread's number of kernel threads (an int in [1, NUMBA_NUM_THREADS], checked
+    by the caller); numba's setting too where its threading layer runs already."""
+    _setting.threads = int(n)
+    if _numba_launched():
+        import numba
+        numba.set_num_threads(int(n))
+
+
+def numba_threads_as_set() -> None:
+    """Before a ``prange`` kernel: numba's setting for this thread = :func:`kernel_threads`
+    (launching numba's threading layer where it is not running yet)."""
+    import numba
+    n = kernel_threads()
+    if not _numba_launched() or numba.get_num_threads() != n:
+        numba.set_num_threads(n)
+
+
+def _numba_launched() -> bool:
     try:
         from numba.np.ufunc import parallel
-        launched = parallel._is_initialized
+        return bool(parallel._is_initialized)
     except (ImportError, AttributeError):  # pragma: no cover - another numba layout
-        launched = True
-    return numba.get_num_threads() if launched else int(numba.config.NUMBA_NUM_THREADS)
+        return True
 
 
 def _executor(workers: int) -> ThreadPoolExecutor:
