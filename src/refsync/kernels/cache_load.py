@@ -42,6 +42,7 @@ refsync run gives the same events either way, and that a declared extension is i
 """
 from __future__ import annotations
 
+import importlib
 import importlib.machinery
 import importlib.util
 import os
@@ -92,13 +93,13 @@ def import_numba() -> None:
     if "numba" in sys.modules:
         return
     if os.environ.get(LEAN_OPT_OUT, "") == "0":
-        import numba  # noqa: F401
+        importlib.import_module("numba")
         return
     finder = _LeanNumbaFinder(threading.get_ident())
     before = {name: sys.modules.get(name) for name in _LAZY_DURING_IMPORT}
     sys.meta_path.insert(0, finder)
     try:
-        import numba  # noqa: F401
+        importlib.import_module("numba")
     finally:
         sys.meta_path.remove(finder)
         for name in _LAZY_DURING_IMPORT:
