@@ -35,6 +35,20 @@ processes where the cost is a process's first (paper preset, eps 0.15, distance 
     calls; kernel minus CPU is time a kernel thread was neither running nor done (another
     thread had its core, or it waited for the GIL between two trajectories).
 
+``--numba-import`` (twelfth session)
+    ``import refsync.kernels`` in a fresh process with refsync's lean import of numba
+    (``kernels.cache_load.import_numba``: scipy absent, yaml and importlib.metadata lazy) and
+    with ``REFSYNC_NUMBA_LEAN_IMPORT=0``: ms, and which of the three ended up imported.
+``--threading-layer`` (twelfth session)
+    A chunk's ``set_threads(1)`` and ``kernel_threads()`` in a fresh process after the kernel
+    modules: refsync's own setting, against ``numba.set_num_threads(1)`` (which launches
+    numba's threading layer first): ms.
+``--summary`` (twelfth session)
+    The dwell part of a sweep's summary (``combine_chunks``): ``DwellTimes.concatenate`` of
+    30 chunks' samples (2 x 1.14 million dwell times, as at n = 3000) and ``summary()``, on two
+    threads (``analysis.sync.both_ways``) and on one, in a fresh process each (the first
+    touches of the new arrays are part of it): ms.
+
 Without a section, all of them. The host's speed drifts by up to 1.5x within minutes: read
 each pair, not one number against another measured apart.
 """
@@ -282,6 +296,57 @@ def one_offs(repeat: int) -> None:
         print(f"| {label} | " + " | ".join(f"{r[i][1]:.1f}" for r in rows) + " |")
 
 
+NUMBA_IMPORT = """
+import json, os, sys, time
+if sys.argv[1] == "plain":
+    os.environ["REFSYNC_NUMBA_LEAN_IMPORT"] = "0"
+t = time.perf_counter()
+import refsync.kernels
+ms = 1e3 * (time.perf_counter() - t)
+print(json.dumps({"ms": ms, "imported": [m for m in ("scipy", "yaml", "importlib.metadata")
+                                         if m in sys.modules]}))
+"""
+
+THREADING_LAYER = """
+import json, sys, time
+import numba
+import refsync.simulation
+from refsync.kernels.threads import kernel_threads
+from refsync.simulation import set_threads
+t = time.perf_counter()
+if sys.argv[1] == "numba":
+    numba.set_num_threads(1)
+    n = numba.get_num_threads()
+else:
+    set_threads(1)
+    n = kernel_threads()
+print(json.dumps({"ms": 1e3 * (time.perf_counter() - t), "n": n,
+                  "modules": len(sys.modules)}))
+"""
+
+SUMMARY = """
+import json, sys, time
+import numpy as np
+from refsync.process import tune
+tune()
+from refsync.analysis import sync as S
+if sys.argv[1] == "one":
+    S.BOTH_WAYS_MIN = 10 ** 12
+rng = np.random.default_rng(1)
+m = 38_000  # per chunk and distribution: 2 x 1.14 million over 30 chunks
+parts = [{"sync_s": rng.exponential(900.0, m), "desync_s": rng.exponential(400.0, m),
+          "sync_peaks": rng.integers(1, 9, m), "desync_peaks": rng.integers(1, 9, m),
+          "censored_sync_s": rng.exponential(900.0, 50),
+          "censored_desync_s": rng.exponential(400.0, 50)} for _ in range(30)]
+t = time.perf_counter()
+dwell = S.DwellTimes.concatenate(parts, 1, 1)
+c = time.perf_counter()
+dwell.summary()
+e = time.perf_counter()
+print(json.dumps({"concatenate": 1e3 * (c - t), "summary": 1e3 * (e - c)}))
+"""
+
+
 # The sections that run one script fresh per setting: (title, columns, script, settings, cells)
 FRESH = {
     "faults": ("page faults: one chunk (100 trajectories, 1e6 s, one thread), medians of 6",
@@ -292,6 +357,18 @@ FRESH = {
            "--chunk 100", "thresholds | collections | ms", GC,
            (("default", "Python's (700, 10, 10)"), ("collect_less", "collect_less")),
            lambda d: f"{d['n']} | {1e3 * d['s']:.1f}"),
+    "numba-import": ("import refsync.kernels (numba's import), fresh process",
+                     "import | ms | imported of scipy, yaml, importlib.metadata", NUMBA_IMPORT,
+                     (("lean", "lean (refsync's)"), ("plain", "REFSYNC_NUMBA_LEAN_IMPORT=0")),
+                     lambda d: f"{d['ms']:.1f} | {', '.join(d['imported']) or 'none'}"),
+    "threading-layer": ("a chunk's set_threads(1) and kernel_threads(), fresh process",
+                        "setting | ms | threads | modules loaded", THREADING_LAYER,
+                        (("refsync", "refsync's"), ("numba", "numba.set_num_threads")),
+                        lambda d: f"{d['ms']:.1f} | {d['n']} | {d['modules']}"),
+    "summary": ("a sweep's dwell summary: 30 chunks, 2 x 1.14 million dwell times, ms",
+                "threads | DwellTimes.concatenate | summary()", SUMMARY,
+                (("two", "two (both_ways)"), ("one", "one")),
+                lambda d: f"{d['concatenate']:.1f} | {d['summary']:.1f}"),
 }
 
 
@@ -302,7 +379,8 @@ def _fresh(name: str):
 
 SECTIONS = {"seeds": seeds, "one-offs": one_offs, "faults": _fresh("faults"),
             "gc": _fresh("gc"), "t-quantile": t_quantile, "entrypoints": entrypoints,
-            "writer": writer}
+            "writer": writer, "numba-import": _fresh("numba-import"),
+            "threading-layer": _fresh("threading-layer"), "summary": _fresh("summary")}
 
 
 def main(argv=None):

@@ -458,8 +458,8 @@ class DwellTimes:
 # Dwell samples (both distributions together) from which the two distributions' work runs
 # on two threads: numpy's concatenation and partition release the GIL, and the work of a
 # sweep's summary is mostly first touches of new memory (page faults) and the partition.
-# n = 3000 (2 x 1.15 million samples, 30 chunks): concatenation and quantiles 64 to 113 ms
-# on one thread, 40 to 55 ms on two (benchmarks/sweep_overheads.py --summary).
+# 30 chunks of 2 x 38,000 samples (as at n = 3000): concatenation and summary 101 to 121 ms
+# on one thread, 67 to 83 ms on two (benchmarks/sweep_overheads.py --summary).
 BOTH_WAYS_MIN = 200_000
 
 

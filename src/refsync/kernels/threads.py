@@ -37,8 +37,9 @@ def kernel_threads() -> int:
 
     Why refsync keeps its own number: ``numba.get_num_threads()`` and ``numba.set_num_threads``
     first launch numba's threading layer (OpenMP here: its library, its worker threads,
-    multiprocessing and 8 more modules imported), 17 to 20 ms in every command's start and
-    in each sweep's first chunk, for the ``prange`` loops that refsync's kernels do not use
+    multiprocessing and 8 more modules imported): 5 to 8 ms in a sweep's first chunk after
+    the kernel modules (``benchmarks/sweep_overheads.py --threading-layer``), 17 to 20 ms
+    right after ``import numba``, for the ``prange`` loops that refsync's kernels do not use
     (only :func:`refsync.kernels.summaries.reduce_events` has one: :func:`numba_threads_as_set`
     before it). Numba's number is ``NUMBA_NUM_THREADS`` until ``numba.set_num_threads`` is
     called, and that call launches the layer (numba's documentation says as much)."""
