@@ -25,8 +25,10 @@ numba's scan is marked done; where it finds one, or cannot tell, numba scans as 
 
 And numba's own import (:func:`import_numba`): ``import numba`` imports scipy only to check
 its version, yaml only to read a ``.numba_config.yaml`` where the working folder has one, and
-importlib.metadata only for that extension scan: 45 to 55 ms of the 0.3 s it takes, in
-every refsync command before its first kernel. :func:`import_numba` imports numba with
+importlib.metadata only for that extension scan. Without them ``import refsync.kernels``
+took 15 to 146 ms less (median 37 ms, 8 alternated pairs of fresh processes, of 0.26 to 0.44
+s; ``benchmarks/sweep_overheads.py --numba-import``), in every refsync command before its
+first kernel. :func:`import_numba` imports numba with
 scipy absent (numba's check is for scipy >= 1.0; refsync's own requirement is higher) and
 with yaml and importlib.metadata loaded lazily (:class:`importlib.util.LazyLoader`: the module
 loads on its first attribute access, so a config file or a declared extension is still read,
