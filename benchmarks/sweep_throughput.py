@@ -29,6 +29,11 @@ the memory in the horizon: the default sweep and ``refsync sweep ... --n M --wor
 peak RSS of each. One untimed warm-up sweep per checkout first (numba loads or compiles its
 caches), after ``python -m compileall`` of each checkout (the bytecode an install has).
 
+``--sweeps-only``: no bench; each pair runs the two sweeps in alternating order (old first,
+then new first), and the medians of the sweeps' wall seconds and of their chunks' kernel
+seconds per checkout end the table: the sweep's own change, where the host drifts between a
+bench and its sweep (twelfth session).
+
 ``--gil`` (no checkouts; the code on ``PYTHONPATH``): why the chunk threads shorten Python's
 GIL switch interval (``refsync.sweeps.engine.GIL_SWITCH_S``). One chunk's work
 (``estimate_prevalence``, 100 trajectories over 1e6 s, eps 0.15, one kernel thread) timed
@@ -151,6 +156,34 @@ def gil(repeat: int) -> None:
                   f"{os.getloadavg()[0]:.2f} |", flush=True)
 
 
+def sweeps_only(srcs, work, args, tmp) -> None:
+    """The ``--sweeps-only`` table (see the module docstring)."""
+    import statistics
+    print(f"# sweep: refsync sweep --preset paper {' '.join(work)} --chunk {args.chunk} "
+          "--store DIR, the two checkouts in alternating order")
+    names = None
+    walls = {label: [] for label, _ in srcs}
+    kernels = {label: [] for label, _ in srcs}
+    for k in range(args.repeat):
+        for label, src in (srcs if k % 2 == 0 else srcs[::-1]):
+            wall, _, split = _sweep(src, [*work, "--chunk", str(args.chunk)], tmp)
+            if names is None:
+                names = list(split)
+                print("| repeat | code | sweep wall s | " + " | ".join(f"{n} s" for n in names)
+                      + " |")
+                print("|---|---|---|" + "---|" * len(names))
+            walls[label].append(wall)
+            kernels[label].append(split["kernel"])
+            print(f"| {k + 1} | {label} | {wall:.2f} | "
+                  + " | ".join(f"{split[n]:.2f}" for n in names) + " |", flush=True)
+    print("\n| code | sweep wall s, median (min to max) | kernel s, median |")
+    print("|---|---|---|")
+    for label, _ in srcs:
+        w = walls[label]
+        print(f"| {label} | {statistics.median(w):.3f} ({min(w):.2f} to {max(w):.2f}) | "
+              f"{statistics.median(kernels[label]):.3f} |")
+
+
 def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
@@ -171,6 +204,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--memory-n", type=int, default=200)
     ap.add_argument("--no-memory", action="store_true")
+    ap.add_argument("--sweeps-only", action="store_true")
     args = ap.parse_args(argv)
     srcs = (("old", args.old), ("new", args.new))
     work = ["--epsilon", str(args.epsilon), "--n", str(args.n), "--t-end", f"{args.t_end:g}"]
@@ -185,6 +219,9 @@ def main(argv=None):
         for _, src in srcs:  # warm-up
             _sweep(src, ["--epsilon", str(args.epsilon), "--n", "200", "--t-end", "1e4",
                          "--chunk", str(args.chunk)], tmp)
+        if args.sweeps_only:
+            sweeps_only(srcs, work, args, tmp)
+            return
         print(f"# sweep: refsync sweep --preset paper {' '.join(work)} --chunk {args.chunk} "
               f"--store DIR; bench: refsync bench --preset paper {' '.join(work)} "
               f"--threads {args.threads} --json")
