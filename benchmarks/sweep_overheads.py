@@ -9,7 +9,8 @@ processes where the cost is a process's first (paper preset, eps 0.15, distance 
     SeedSequence built one child at a time (the same states, bit for bit), ms per chunk.
 ``--one-offs``
     What the first chunk thread of a sweep does before its first kernel, step by step in a
-    fresh process: ``import numba``, refsync's kernel modules, the references (the kernels'
+    fresh process: ``import numba`` (through ``refsync.kernels``, as refsync imports it),
+    refsync's kernel modules, the references (the kernels'
     cache loads, numba's runtime, the orbit), then two small chunks.
 ``--faults``
     One chunk's work (``run_chunk``: 100 trajectories over 1e6 s, one kernel thread) in a
@@ -265,10 +266,8 @@ from refsync.noise.thickening import NoiseSpec
 marks = [("start", time.perf_counter())]
 def mark(label):
     marks.append((label, time.perf_counter()))
-import numba
-mark("import numba")
-import refsync.kernels
-mark("refsync.kernels")
+import refsync.kernels  # numba's import as refsync does it (kernels.cache_load.import_numba)
+mark("import numba (through refsync.kernels)")
 import refsync.simulation
 mark("refsync.simulation (the kernel modules)")
 import refsync.analysis.orbit, refsync.analysis.levels
