@@ -49,16 +49,24 @@ print(json.dumps({"installed": cache_load.installed(), "hits": hits, "values": v
 '''
 
 
+def _json_of(script: str, env: dict, switch: str, value: str | None, cwd=None,
+             timeout: float = 300):
+    """Run ``script`` in a fresh Python with ``env``, ``switch`` set to ``value`` (removed
+    where None); the JSON of its last line."""
+    env = dict(env)
+    env.pop(switch, None)
+    if value is not None:
+        env[switch] = value
+    p = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                       text=True, cwd=cwd, timeout=timeout)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
 def _run(tmp_path, opt_out=False):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
                PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
-    env.pop(cache_load.OPT_OUT, None)
-    if opt_out:
-        env[cache_load.OPT_OUT] = "1"
-    p = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
-                       cwd=tmp_path, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return _json_of(SCRIPT, env, cache_load.OPT_OUT, "1" if opt_out else None, tmp_path)
 
 
 @pytest.fixture
@@ -102,14 +110,8 @@ print(json.dumps({"installed": cache_load.installed(),
 
 
 def _kernel_run(opt_out):
-    env = dict(os.environ)
-    env.pop(cache_load.OPT_OUT, None)
-    if opt_out:
-        env[cache_load.OPT_OUT] = "1"
-    p = subprocess.run([sys.executable, "-c", KERNEL_SCRIPT], env=env, capture_output=True,
-                       text=True, timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return _json_of(KERNEL_SCRIPT, os.environ, cache_load.OPT_OUT, "1" if opt_out else None,
+                    timeout=600)
 
 
 def test_refsync_events_are_the_same_either_way():
@@ -161,13 +163,7 @@ def _ext_run(tmp_path, with_extension: bool, opt_out=False):
         (info / "entry_points.txt").write_text("[numba_extensions]\ninit = fakeext:init\n")
     env = dict(os.environ, EXT_MARK=str(tmp_path / "ran"),
                PYTHONPATH=os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]))
-    env.pop(cache_load.OPT_OUT, None)
-    if opt_out:
-        env[cache_load.OPT_OUT] = "1"
-    p = subprocess.run([sys.executable, "-c", EXT_SCRIPT], env=env, capture_output=True,
-                       text=True, cwd=tmp_path, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return _json_of(EXT_SCRIPT, env, cache_load.OPT_OUT, "1" if opt_out else None, tmp_path)
 
 
 def test_no_declared_extension_skips_numbas_scan(tmp_path):
@@ -227,15 +223,8 @@ print(json.dumps({"imported": absent, "real": real, "twice": twice(21),
 
 
 def _lean_run(cwd, lean=True):
-    env = dict(os.environ)
-    env.pop(cache_load.LEAN_OPT_OUT, None)
-    env.pop("NUMBA_BOUNDSCHECK", None)
-    if not lean:
-        env[cache_load.LEAN_OPT_OUT] = "0"
-    p = subprocess.run([sys.executable, "-c", LEAN_SCRIPT], env=env, capture_output=True,
-                       text=True, cwd=cwd, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_BOUNDSCHECK"}
+    return _json_of(LEAN_SCRIPT, env, cache_load.LEAN_OPT_OUT, None if lean else "0", cwd)
 
 
 def test_numba_imports_without_scipy_yaml_and_metadata(tmp_path):
