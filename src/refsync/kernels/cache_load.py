@@ -72,7 +72,6 @@ class _LeanNumbaFinder:
 
     def __init__(self, thread: int):
         self.thread = thread
-        self.lazy: dict[str, types.ModuleType] = {}
 
     def find_spec(self, fullname, path=None, target=None):
         if threading.get_ident() != self.thread:
@@ -127,7 +126,6 @@ class _ImportOnUse:
         self._name = name
 
     def __getattr__(self, attr):
-        import importlib
         return getattr(importlib.import_module(self._name), attr)
 
 
