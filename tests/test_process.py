@@ -59,3 +59,26 @@ def test_collect_less_raises_the_thresholds():
         assert gc.get_threshold() == GC_THRESHOLD and GC_THRESHOLD[0] > 700
     finally:
         gc.set_threshold(*before)
+
+
+@pytest.mark.parametrize("value", ["yes", "2", "off"])
+def test_a_wrong_numba_import_switch_is_one_line_exit_2(value):
+    import os
+    from refsync.process import NUMBA_LEAN_IMPORT
+    env = dict(os.environ, **{NUMBA_LEAN_IMPORT: value})
+    p = subprocess.run([sys.executable, "-m", "refsync.cli.main", "orbit", "--preset", "paper"],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and NUMBA_LEAN_IMPORT in lines[0] and repr(value) in lines[0]
+    assert "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("value", ["0", "1", ""])
+def test_the_numba_import_switch_values_run(value):
+    import os
+    from refsync.process import NUMBA_LEAN_IMPORT
+    env = dict(os.environ, **{NUMBA_LEAN_IMPORT: value})
+    p = subprocess.run([sys.executable, "-m", "refsync.cli.main", "orbit", "--preset", "paper"],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]

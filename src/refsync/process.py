@@ -29,6 +29,14 @@ them 142 times on a sweep's start, 45 to 51 ms with one full collection, on the 
 the kernels start (``benchmarks/sweep_overheads.py --gc``). :func:`collect_less` raises the
 first generation's threshold to :data:`GC_THRESHOLD`: one or two collections instead.
 Cycles are still collected; a process holds at most that many more young objects (a few MB).
+
+The numba import switch
+-----------------------
+``REFSYNC_NUMBA_LEAN_IMPORT`` (:data:`NUMBA_LEAN_IMPORT`): ``0`` imports numba as it is, ``1``
+or unset without the modules its import does not need here
+(:func:`refsync.kernels.cache_load.import_numba`). Named here, in a module that imports
+nothing heavy, so that the ``refsync`` command checks its value (:func:`check_switches`)
+before numba is imported.
 """
 from __future__ import annotations
 
@@ -38,6 +46,19 @@ MMAP_THRESHOLD = 32 << 20   # bytes: glibc's largest (4 MiB * sizeof(long))
 TRIM_THRESHOLD = 32 << 20   # bytes: a chunk frees a few MB at a time
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's malloc.h
 GC_THRESHOLD = (50_000, 20, 20)  # gc.set_threshold's (Python's default: 700, 10, 10)
+NUMBA_LEAN_IMPORT = "REFSYNC_NUMBA_LEAN_IMPORT"
+
+
+def check_switches() -> None:
+    """The process's switches in the environment: :data:`NUMBA_LEAN_IMPORT` ``0``, ``1`` or
+    unset (anything else: InputError naming the variable)."""
+    import os
+    value = os.environ.get(NUMBA_LEAN_IMPORT, "").strip()
+    if value not in ("", "0", "1"):
+        from . import validation
+        validation.fail(f"environment variable {NUMBA_LEAN_IMPORT}", value,
+                        "0 (numba's plain import), 1 or unset (without the modules numba "
+                        "does not need here)")
 _done = False
 
 

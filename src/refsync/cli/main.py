@@ -99,7 +99,9 @@ def main(argv=None) -> int:
         # bare Abort (losing the message of an interrupted sweep) and prints a blank line.
         with cli.make_context("refsync", argv) as ctx:
             from ..forked import check_switches
+            from ..process import check_switches as check_process_switches
             check_switches()  # REFSYNC_PLOT_FORK=yes fails now, not after the computation
+            check_process_switches()  # REFSYNC_NUMBA_LEAN_IMPORT, before numba's import
             cli.invoke(ctx)
     except click.exceptions.Abort:
         _aborted("aborted")

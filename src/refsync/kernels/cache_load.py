@@ -59,7 +59,7 @@ OPT_OUT = "REFSYNC_NUMBA_REFRESH"
 
 _installed = False
 
-LEAN_OPT_OUT = "REFSYNC_NUMBA_LEAN_IMPORT"
+from ..process import NUMBA_LEAN_IMPORT as LEAN_OPT_OUT  # noqa: E402 (a light module)
 # what numba's import imports for nothing here (see the module docstring)
 _ABSENT_DURING_IMPORT = ("scipy",)
 _LAZY_DURING_IMPORT = ("yaml", "importlib.metadata")
@@ -93,7 +93,7 @@ def import_numba() -> None:
     here (see the module docstring); nothing where numba is imported already."""
     if "numba" in sys.modules:
         return
-    if os.environ.get(LEAN_OPT_OUT, "") == "0":
+    if os.environ.get(LEAN_OPT_OUT, "").strip() == "0":  # (the command checks the value)
         importlib.import_module("numba")
         return
     finder = _LeanNumbaFinder(threading.get_ident())
